@@ -61,21 +61,30 @@ class ArcTable:
         One flat searchsorted for all rows: polyline i is shifted by i·(max length + 1) so
         polylines never mix; several rows may sample the same polyline. The shift only steers
         the search; interpolation uses the unshifted lengths, and a search landing on either
-        side of a vertex yields that same vertex after clipping t.
+        side of a vertex yields that same vertex after clipping t. Gathers use flat indices
+        into the padded table, one coordinate at a time (the hot loop of read-time ring
+        rotations).
         """
         k_max = self.cumulative.shape[1]
         shift = np.arange(len(self.lengths)) * (float(self.total.max()) + 1.0)
-        flat = (self.cumulative + shift[:, None]).ravel()
-        found = np.searchsorted(flat, (distances + shift[rows][:, None]).ravel(), "right")
-        seg_index = found.reshape(distances.shape) - 1 - rows[:, None] * k_max
-        seg_index = np.clip(seg_index, 0, (self.lengths[rows] - 2)[:, None])
-        row = rows[:, None]
-        seg_start = self.cumulative[row, seg_index]
-        seg_len = self.cumulative[row, seg_index + 1] - seg_start
+        shifted = (self.cumulative + shift[:, None]).ravel()
+        queries = distances + shift[rows][:, None]
+        segment = np.searchsorted(shifted, queries.ravel(), "right").reshape(distances.shape)
+        segment -= 1  # flat index of the segment's first vertex, then kept inside the row:
+        first = rows * k_max
+        np.maximum(segment, first[:, None], out=segment)
+        np.minimum(segment, (first + self.lengths[rows] - 2)[:, None], out=segment)
+        after = segment + 1
+        cumulative = self.cumulative.ravel()
+        seg_start = cumulative.take(segment)
+        seg_len = cumulative.take(after) - seg_start
         with np.errstate(invalid="ignore", divide="ignore"):
             t = np.where(seg_len > 0, (distances - seg_start) / seg_len, 0.0)
-        t = np.clip(t, 0.0, 1.0)[..., None]
-        return self.vertices[row, seg_index] * (1.0 - t) + self.vertices[row, seg_index + 1] * t
+        np.clip(t, 0.0, 1.0, out=t)
+        rest = 1.0 - t
+        flat = self.vertices.reshape(-1, self.vertices.shape[2])
+        axes = [np.ascontiguousarray(flat[:, d]) for d in range(flat.shape[1])]
+        return np.stack([x.take(segment) * rest + x.take(after) * t for x in axes], axis=-1)
 
 
 def resample(

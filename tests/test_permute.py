@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mapdata.permute import permute, ring_shifts
+from mapdata.permute import all_ring_shifts, permute, ring_shifts
 from mapdata.resample import resample
 from mapdata.types import PAD_VALUE
 from tests.strategies import polylines, rings
@@ -114,3 +114,48 @@ def test_ordering_properties(items: list, num_points: int, mode: str) -> None:
         assert (
             np.abs(orderings[row, ~valid[row]] - identity[row][None]).sum(axis=(1, 2)) > 1e4
         ).all()
+
+
+def _literal_rotation(ring: np.ndarray, shift: int, num_points: int) -> np.ndarray:
+    """GT_SPEC read literally: roll the distinct vertices, re-close, resample."""
+    rolled = np.roll(ring[:-1], shift, axis=0)
+    return resample([np.concatenate([rolled, rolled[:1]])], num_points)[0].astype(np.float32)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(rings(max_vertices=40), min_size=1, max_size=4), st.integers(2, 25))
+def test_maptr_v2_rings_are_the_literal_rotations(ring_list: list, num_points: int) -> None:
+    orderings, valid = permute(ring_list, [True] * len(ring_list), num_points, "maptr_v2")
+    for row, ring in enumerate(ring_list):
+        shifts = ring_shifts(len(ring) - 1, num_points - 1)
+        assert valid[row].sum() == len(shifts)
+        for slot, shift in enumerate(shifts):
+            want = _literal_rotation(ring, int(shift), num_points)
+            np.testing.assert_allclose(orderings[row, slot], want, rtol=0, atol=1e-5)
+
+
+def test_ring_with_repeated_vertices_and_wraps_matches_the_literal_rotations() -> None:
+    # Zero-length segments (a vertex repeated) and rotations whose samples wrap past vertex 0.
+    ring = np.array([[0, 0], [4, 0], [4, 0], [4, 3], [4, 3], [0, 3], [0, 0]], dtype=np.float64)
+    orderings, valid = permute([ring], [True], 7, "maptr_v2")
+    assert valid[0].sum() == 6
+    for slot, shift in enumerate(ring_shifts(6, 6)):
+        want = _literal_rotation(ring, int(shift), 7)
+        np.testing.assert_allclose(orderings[0, slot], want, rtol=0, atol=1e-6)
+
+
+def test_rotations_are_clamped_to_the_roi() -> None:
+    ring = np.array([[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0], [-5.0, -5.0]])
+    orderings, valid = permute([ring], [True], 9, "maptr_v2", roi=(-4.0, -3.0, 4.0, 3.0))
+    points = orderings[0, valid[0]]
+    assert points[..., 0].min() == -4.0 and points[..., 0].max() == 4.0
+    assert points[..., 1].min() == -3.0 and points[..., 1].max() == 3.0
+
+
+@given(st.lists(st.integers(1, 80), max_size=12), st.integers(1, 24))
+def test_all_ring_shifts_is_ring_shifts_of_each_ring(counts: list[int], limit: int) -> None:
+    ring, slot, shift = all_ring_shifts(np.array(counts, dtype=np.int64), limit)
+    for index, count in enumerate(counts):
+        mine = ring == index
+        assert np.array_equal(shift[mine], ring_shifts(count, limit))
+        assert np.array_equal(slot[mine], np.arange(mine.sum()))
