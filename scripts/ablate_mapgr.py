@@ -32,7 +32,7 @@ from mapdata.mapgr.data import CacheData
 from mapdata.mapgr.degrade import DegradeConfig
 from mapdata.mapgr.losses import mapgr_loss
 from mapdata.mapgr.model import build_model, count_parameters
-from mapdata.mapgr.train import TrainConfig, add_degraded_mask, train
+from mapdata.mapgr.train import TrainConfig, add_degraded_mask, batch_to_device, train
 from mapdata.sample import make_sample
 from mapdata.types import GTConfig, MapClass, MapInstance, MapSample
 
@@ -205,7 +205,8 @@ def time_variants(
     previous = torch.get_num_threads()
     torch.set_num_threads(threads)
     try:
-        batch = data.batch(list(range(min(batch_size, len(data)))))
+        indices = list(range(min(batch_size, len(data))))
+        batch = batch_to_device(data.batch(indices), torch.device("cpu"))
         generator = torch.Generator().manual_seed(seed)
         batch = add_degraded_mask(batch, data.roi, DegradeConfig(), generator)
         single = {k: v[:1] for k, v in batch.items()}

@@ -1,8 +1,9 @@
 """Benchmark the Parquet shard cache against a pickle-of-dicts file (the baselines' info pickle).
 
 Synthetic samples of realistic content (about 10 dividers, 2 crossings and 8 boundaries of ~30
-vertices, 7 cameras, a 3 x 200 x 100 mask) are written once per repeat, then read back:
-sequential decode, decode + collate into training tensors, and random access. Every number is
+vertices, 7 cameras, a 3 x 200 x 100 mask) are written once per repeat, then read back: the
+training path (a DataLoader over MapDataset, in order and shuffled, into collated tensors with
+orderings), its parts, the per-sample path, sequential decode, and random access. Every number is
 a median over `--repeats`, and the pickle baseline runs in the same process on the same samples.
 
     PYTHONPATH=. python scripts/bench_cache.py --num-samples 20000
@@ -24,12 +25,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from torch.utils.data import DataLoader
 
 from mapdata.cache.reader import MapCache
 from mapdata.cache.synthetic import jittered_samples, synthetic_samples
 from mapdata.cache.torch import MapDataset, collate_samples
 from mapdata.cache.writer import DEFAULT_ROW_GROUP_SIZE, CacheWriter
-from mapdata.permute import permute
 from mapdata.types import GTConfig, MapSample
 
 
@@ -146,41 +148,60 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
         dataset = MapDataset(cache_dir)
 
-        def decode_and_collate() -> int:
+        def loader(shuffle: bool) -> DataLoader:
+            return DataLoader(
+                dataset,
+                batch_size=args.batch_size,
+                shuffle=shuffle,
+                generator=torch.Generator().manual_seed(args.seed),
+                collate_fn=dataset.collate,
+            )
+
+        def load_all(shuffle: bool) -> int:
+            return sum(len(batch["sample_id"]) for batch in loader(shuffle))
+
+        # The first batch of a process also loads (or compiles) the ring-rotation kernel.
+        results["first_batch_seconds"] = timed(lambda: next(iter(loader(False))))[0]
+        results["collated_samples_per_s"] = n / median_seconds(
+            lambda: load_all(False), args.repeats, "collated"
+        )
+        results["collated_shuffled_samples_per_s"] = n / median_seconds(
+            lambda: load_all(True), args.repeats, "collated_shuffled"
+        )
+
+        def per_sample_path() -> int:
             batch: list[MapSample] = []
-            count = 0
             for sample in dataset.cache:
                 batch.append(sample)
                 if len(batch) == args.batch_size:
-                    dataset.collate(batch)
-                    count += len(batch)
+                    collate_samples(batch, config)
                     batch = []
             if batch:
-                dataset.collate(batch)
-                count += len(batch)
-            return count
+                collate_samples(batch, config)
+            return n
 
-        results["collated_samples_per_s"] = n / median_seconds(
-            decode_and_collate, args.repeats, "collated"
+        results["per_sample_path_samples_per_s"] = n / median_seconds(
+            per_sample_path, args.repeats, "per_sample_path"
         )
-        some = [dataset[i] for i in range(min(n, 20 * args.batch_size))]
-        batches = [some[i : i + args.batch_size] for i in range(0, len(some), args.batch_size)]
-        collate_seconds = median_seconds(
-            lambda: [collate_samples(b, config) for b in batches], args.repeats, "collate_only"
-        )
-        results["collate_only_samples_per_s"] = len(some) / collate_seconds
-        CPU_SECONDS["collate_only"] *= n / len(some)  # per n samples, like the others
+        starts = range(0, n, args.batch_size)
 
-        def permute_only() -> None:
-            for b in batches:
-                polylines = [line[:, :2] for s in b for line in s.instance_polyline]
-                closed = np.concatenate([s.instance_closed for s in b])
-                permute(polylines, closed, config.num_points, config.ordering, config.roi)
+        def read_batches() -> int:
+            batches = (
+                dataset.cache.read_batch(range(i, min(n, i + args.batch_size))) for i in starts
+            )
+            return sum(len(batch) for batch in batches)
 
-        results["permute_only_samples_per_s"] = len(some) / median_seconds(
-            permute_only, args.repeats, "permute_only"
+        results["read_batch_samples_per_s"] = n / median_seconds(
+            read_batches, args.repeats, "read_batch"
         )
-        CPU_SECONDS["permute_only"] *= n / len(some)
+        some = [
+            dataset.cache.read_batch(range(i, min(n, i + args.batch_size))) for i in starts[:20]
+        ]
+        some_count = sum(len(b) for b in some)
+        results["collate_only_samples_per_s"] = some_count / median_seconds(
+            lambda: [dataset.collate(b) for b in some], args.repeats, "collate_only"
+        )
+        CPU_SECONDS["collate_only"] *= n / some_count  # per n samples, like the others
         results["decode_training_columns_samples_per_s"] = n / median_seconds(
             lambda: sum(1 for _ in dataset.cache), args.repeats, "decode_training"
         )
@@ -227,17 +248,28 @@ def report(results: dict[str, Any]) -> None:
     n, cpu = r["num_samples"], r["cpu_seconds"]
     print("  samples/s (wall clock | per CPU second of this process):")
     for label, key, name in (
+        ("training path: DataLoader, in order", "collated_samples_per_s", "collated"),
+        (
+            "training path: DataLoader, shuffled",
+            "collated_shuffled_samples_per_s",
+            "collated_shuffled",
+        ),
+        ("  of which MapCache.read_batch", "read_batch_samples_per_s", "read_batch"),
+        ("  of which collate_batch", "collate_only_samples_per_s", "collate_only"),
+        (
+            "per-sample path (cache[i], collate_samples)",
+            "per_sample_path_samples_per_s",
+            "per_sample_path",
+        ),
         ("decode, all columns + mask", "decode_samples_per_s", "decode"),
-        ("decode + collate (training path)", "collated_samples_per_s", "collated"),
         (
             "decode, training columns + mask",
             "decode_training_columns_samples_per_s",
             "decode_training",
         ),
-        ("collate only", "collate_only_samples_per_s", "collate_only"),
-        ("  of which mapdata.permute.permute", "permute_only_samples_per_s", "permute_only"),
     ):
-        print(f"    {label:33s} {r[key]:8.0f} | {n / cpu[name]:8.0f}")
+        print(f"    {label:45s} {r[key]:8.0f} | {n / cpu[name]:8.0f}")
+    print(f"  first batch of a process (kernel load): {r['first_batch_seconds']:.2f} s")
     for key in ("random_access_ms", "random_access_ms_with_mask"):
         a = r[key]
         print(

@@ -60,8 +60,8 @@ def test_collate_hand_example() -> None:
     assert torch.equal(batch["orderings"][0, 0, 1], batch["points"][0, 0].flip(0))
     assert (batch["orderings"][0, 0, 2:] == PAD_VALUE).all()
     assert (batch["orderings"][1] == PAD_VALUE).all() and (batch["points"][1] == 0).all()
-    assert batch["mask"].shape == (2, 3, 200, 100) and batch["mask"].dtype == torch.float32
-    assert set(batch["mask"].unique().tolist()) <= {0.0, 1.0}
+    assert batch["mask"].shape == (2, 3, 200, 100) and batch["mask"].dtype == torch.uint8
+    assert set(batch["mask"].unique().tolist()) == {0, 1}
 
 
 def test_empty_batch_has_one_padded_instance() -> None:

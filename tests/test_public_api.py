@@ -18,9 +18,12 @@ def test_every_exported_name_resolves() -> None:
         _ = mapdata.no_such_thing
 
 
-def test_import_does_not_load_the_cache_or_torch() -> None:
-    probe = "import sys, mapdata; print('pyarrow' in sys.modules, 'torch' in sys.modules)"
+def test_import_does_not_load_the_cache_torch_or_numba() -> None:
+    probe = (
+        "import sys, mapdata; "
+        "print(*(name in sys.modules for name in ('pyarrow', 'torch', 'numba')))"
+    )
     out = subprocess.run(
         [sys.executable, "-c", probe], capture_output=True, text=True, cwd=REPO_ROOT, check=True
     )
-    assert out.stdout.split() == ["False", "False"]
+    assert out.stdout.split() == ["False", "False", "False"]

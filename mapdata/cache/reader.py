@@ -18,6 +18,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from mapdata.cache.batch import SampleBatch, table_to_batch
 from mapdata.cache.manifest import MANIFEST_NAME, Manifest
 from mapdata.cache.schema import COLUMN_NAMES, INDEX_COLUMNS, cache_schema, table_to_samples
 from mapdata.errors import InputError
@@ -26,6 +27,13 @@ from mapdata.types import GTConfig, MapSample
 # Rows read per call when iterating (a run of whole row groups).
 ITER_ROWS = 256
 _DECODED_COLUMNS = tuple(name for name in COLUMN_NAMES if name != "mask")
+# The columns a training batch reads (`read_batch`; ids come from the index), the mask aside.
+BATCH_COLUMNS = (
+    "instance_class",
+    "instance_closed",
+    "instance_polyline",
+    "instance_points",
+)
 
 
 def _open_parquet(path: Path) -> pq.ParquetFile:
@@ -163,11 +171,13 @@ class MapCache:
             where = "" if group is None else f" (row group {group})"
             raise InputError(path, None, f"corrupt shard data{where}: {error}") from error
 
-    def _read_groups(self, shard: int, groups: list[int]) -> pa.Table:
+    def _read_groups(
+        self, shard: int, groups: list[int], columns: list[str] | None = None
+    ) -> pa.Table:
         path = self.path / self._manifest.shards[shard].file
         try:
             return self._file(shard).read_row_groups(
-                groups, columns=self._columns, use_threads=False
+                groups, columns=self._columns if columns is None else columns, use_threads=False
             )
         except (OSError, pa.ArrowException) as error:
             raise InputError(
@@ -221,6 +231,48 @@ class MapCache:
 
     def __contains__(self, sample_id: object) -> bool:
         return sample_id in self._position
+
+    def read_batch(self, indices: Sequence[int] | np.ndarray) -> SampleBatch:
+        """The training columns of these samples (in this order) as one flat SampleBatch.
+
+        Reads each shard's needed row groups in one call (not through the row-group cache):
+        the fast path of a DataLoader's batch, sequential or shuffled. The masks come along
+        when `with_mask`; the projection given at open does not apply here.
+        """
+        positions = np.asarray(indices, dtype=np.int64).reshape(-1)
+        bad = (positions < -len(self)) | (positions >= len(self))
+        if bad.any():
+            raise IndexError(
+                f"index {positions[bad][0]} out of range for a cache of {len(self)} samples"
+            )
+        positions = np.where(positions < 0, positions + len(self), positions)
+        shards, groups = self._shard[positions], self._group[positions]
+        columns = [*BATCH_COLUMNS, "mask"] if self.with_mask else list(BATCH_COLUMNS)
+        tables, order = [], []
+        for shard in np.unique(shards).tolist():
+            picked = np.flatnonzero(shards == shard)
+            needed, slot = np.unique(groups[picked], return_inverse=True)
+            starts = self._group_starts[shard]
+            sizes = np.diff(np.r_[starts, self._manifest.shards[shard].num_rows])[needed]
+            first_row = np.cumsum(sizes) - sizes  # of each needed group in the table read
+            offset = self._row[positions[picked]] - starts[groups[picked]] + first_row[slot]
+            table = self._read_groups(shard, needed.tolist(), columns)
+            if not np.array_equal(offset, np.arange(table.num_rows)):  # else: whole groups
+                table = table.take(pa.array(offset, pa.int64()))
+            tables.append(table)
+            order.append(picked)
+        if not tables:
+            schema = cache_schema(self.config)
+            table = pa.schema([schema.field(n) for n in columns]).empty_table()
+        else:
+            table = pa.concat_tables(tables)
+            if len(tables) > 1:  # rows are grouped by shard: back to the requested order
+                inverse = np.argsort(np.concatenate(order), kind="stable")
+                table = table.take(pa.array(inverse, pa.int64()))
+        sample_ids = [self.sample_ids[p] for p in positions.tolist()]
+        return table_to_batch(
+            table, sample_ids, self.config, with_mask=self.with_mask, where=self.path
+        )
 
     def __iter__(self) -> Iterator[MapSample]:
         """All samples in row order; reads runs of row groups (~`ITER_ROWS` rows) per call."""

@@ -15,8 +15,10 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from mapdata.cache.batch import SampleBatch
 from mapdata.cache.reader import MapCache
-from mapdata.permute import permute
+from mapdata.permute import RingRotations, fill_orderings, ring_rotations
+from mapdata.resample import ArcTable
 from mapdata.types import ORDERINGS, PAD_VALUE, GTConfig, MapSample, num_orderings
 
 # The columns a training batch needs (the mask is added when asked for).
@@ -31,14 +33,29 @@ def collate_samples(
     dims: int = 2,
     ordering: str | None = None,
 ) -> dict[str, Any]:
-    """Pad a batch of samples into tensors.
+    """`collate_batch` of decoded MapSamples."""
+    batch = SampleBatch.from_samples(samples, config)
+    return collate_batch(batch, config, normalize=normalize, dims=dims, ordering=ordering)
+
+
+def collate_batch(
+    batch: SampleBatch,
+    config: GTConfig,
+    *,
+    normalize: bool = True,
+    dims: int = 2,
+    ordering: str | None = None,
+) -> dict[str, Any]:
+    """Pad a batch into tensors.
 
     Keys: "sample_id" list[str]; "classes" int64 [B, Nmax] (-1 where padded);
     "instance_valid" bool [B, Nmax]; "points" float32 [B, Nmax, num_points, dims];
     "orderings" float32 [B, Nmax, P, num_points, dims]; "ordering_valid" bool [B, Nmax, P];
-    "mask" float32 [B, C, H, W] only when every sample carries a mask. Points and orderings
-    are normalized to [0, 1] by the ROI when `normalize` (z stays metric); padded instances
-    have points 0 and orderings PAD_VALUE, and padded orderings keep PAD_VALUE. Nmax >= 1.
+    "mask" uint8 0/1 [B, C, H, W] when the batch carries masks (a quarter of float32's bytes
+    to pin and copy; `.float()` it on the device). Points and orderings are normalized to
+    [0, 1] by the ROI when `normalize` (z stays metric); padded instances have points 0 and
+    orderings PAD_VALUE, and padded orderings keep PAD_VALUE. The identity ordering is the
+    cached points. Nmax >= 1.
     """
     if dims not in (2, 3):
         raise ValueError(f"dims must be 2 or 3, got {dims}")
@@ -47,51 +64,59 @@ def collate_samples(
         raise ValueError(f"ordering must be one of {ORDERINGS}, got {mode!r}")
     num_points = config.num_points
     slots = num_orderings(num_points, mode)
-    batch = len(samples)
-    counts = np.array([s.num_instances for s in samples], dtype=np.int64)
-    n_max = max(1, int(counts.max()) if batch else 1)
+    size = len(batch)
+    counts = batch.instance_counts
+    n_max = max(1, int(counts.max()) if size else 1)
 
-    classes = np.full((batch, n_max), -1, dtype=np.int64)
+    classes = np.full((size, n_max), -1, dtype=np.int64)
     instance_valid = np.arange(n_max)[None, :] < counts[:, None]
-    points = np.zeros((batch, n_max, num_points, dims), dtype=np.float32)
-    orderings = np.full((batch, n_max, slots, num_points, dims), PAD_VALUE, dtype=np.float32)
-    ordering_valid = np.zeros((batch, n_max, slots), dtype=bool)
-
-    rows = np.repeat(np.arange(batch), counts)
-    cols = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
-    if len(rows):
-        classes[rows, cols] = np.concatenate([s.instance_class for s in samples])
-        flat_points = np.concatenate(
-            [s.instance_points[..., :dims] for s in samples if s.num_instances]
-        )
-        polylines = [line[:, :dims] for s in samples for line in s.instance_polyline]
-        closed = np.concatenate([s.instance_closed for s in samples])
-        flat_orderings, flat_valid = permute(polylines, closed, num_points, mode, config.roi)
+    points = np.zeros((size * n_max, num_points, dims), dtype=np.float32)
+    orderings = np.full((size * n_max, slots, num_points, dims), PAD_VALUE, dtype=np.float32)
+    ordering_valid = np.zeros((size * n_max, slots), dtype=bool)
+    # Row of the padded [B * Nmax] layout that each instance goes to.
+    where = np.flatnonzero(instance_valid.ravel())
+    if len(where):
+        classes.ravel()[where] = batch.instance_class
+        forward = batch.points[..., :dims].copy()
         if normalize:
-            _normalize_in_place(flat_points, config)
-            _normalize_in_place(flat_orderings, config)
-            flat_orderings[~flat_valid] = PAD_VALUE
-        points[rows, cols] = flat_points
-        orderings[rows, cols] = flat_orderings
-        ordering_valid[rows, cols] = flat_valid
+            _normalize_in_place(forward, config)
+        points[where] = forward
+        rotations = None
+        if mode == "maptr_v2" and batch.instance_closed.any():
+            rotations = _ring_rotations(batch, config, dims, normalize)
+        closed = batch.instance_closed
+        fill_orderings(orderings, ordering_valid, where, forward, closed, mode, rotations)
 
-    batch_dict: dict[str, Any] = {
-        "sample_id": [s.sample_id for s in samples],
+    collated: dict[str, Any] = {
+        "sample_id": list(batch.sample_ids),
         "classes": torch.from_numpy(classes),
         "instance_valid": torch.from_numpy(instance_valid),
-        "points": torch.from_numpy(points),
-        "orderings": torch.from_numpy(orderings),
-        "ordering_valid": torch.from_numpy(ordering_valid),
+        "points": torch.from_numpy(points.reshape(size, n_max, num_points, dims)),
+        "orderings": torch.from_numpy(orderings.reshape(size, n_max, slots, num_points, dims)),
+        "ordering_valid": torch.from_numpy(ordering_valid.reshape(size, n_max, slots)),
     }
-    with_mask = [s.mask is not None for s in samples]
-    if batch and all(with_mask):
-        # numpy's uint8 -> float32 cast is several times faster than torch's .float() here.
-        masks = np.stack([s.mask for s in samples]).astype(np.float32)
-        batch_dict["mask"] = torch.from_numpy(masks)
-    elif any(with_mask):
-        missing = samples[with_mask.index(False)].sample_id
-        raise ValueError(f"sample {missing} has no mask while others in its batch do")
-    return batch_dict
+    if batch.masks is not None and size:
+        collated["mask"] = torch.from_numpy(batch.masks)
+    return collated
+
+
+def _ring_rotations(
+    batch: SampleBatch, config: GTConfig, dims: int, normalize: bool
+) -> RingRotations:
+    """maptr_v2 rotations of the batch's closed rings from their cached vertices, float32 in
+    the collated units."""
+    rows = np.flatnonzero(batch.instance_closed)
+    starts = batch.vertex_start[rows]
+    lengths = batch.vertex_start[rows + 1] - starts
+    gather = np.repeat(starts - (np.cumsum(lengths) - lengths), lengths) + np.arange(
+        int(lengths.sum())
+    )
+    rings = ArcTable.from_flat(batch.vertices[gather, :dims], lengths)
+    rotations = ring_rotations(rings, config.num_points, config.roi)
+    points = rotations.points.astype(np.float32)
+    if normalize:
+        _normalize_in_place(points, config)
+    return RingRotations(points, rotations.ring, rotations.slot)
 
 
 def _normalize_in_place(points: np.ndarray, config: GTConfig) -> None:
@@ -142,9 +167,17 @@ class MapDataset(Dataset):
     def __getitem__(self, index: int) -> MapSample:
         return self.cache[index]
 
-    def collate(self, samples: Sequence[MapSample]) -> dict[str, Any]:
-        """`collate_samples` with this dataset's config and options (picklable)."""
-        return collate_samples(
+    def __getitems__(self, indices: Sequence[int]) -> SampleBatch:
+        """A whole batch at once, flat (the DataLoader calls this instead of `__getitem__`
+        per index when it exists, and hands the result to `collate`)."""
+        return self.cache.read_batch(indices)
+
+    def collate(self, samples: SampleBatch | Sequence[MapSample]) -> dict[str, Any]:
+        """`collate_batch` with this dataset's config and options (picklable); accepts a
+        SampleBatch (`__getitems__`) or a list of MapSamples (`__getitem__`)."""
+        if not isinstance(samples, SampleBatch):
+            samples = SampleBatch.from_samples(samples, self.config)
+        return collate_batch(
             samples,
             self.config,
             normalize=self.normalize,

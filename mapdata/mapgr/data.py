@@ -59,10 +59,9 @@ class CacheData:
 
     def batch(self, indices: Sequence[int]) -> dict[str, Any]:
         """The collated batch of these samples; the mask is required (GRL, raster encoder)."""
-        samples = [self.dataset[i] for i in indices]
-        batch = self.dataset.collate(samples)
+        batch = self.dataset.collate(self.dataset.__getitems__(indices))
         if "mask" not in batch:
-            raise InputError(self.path, samples[0].sample_id, "the cache holds no BEV masks")
+            raise InputError(self.path, batch["sample_id"][0], "the cache holds no BEV masks")
         return batch
 
     def eval_gt(self) -> dict[str, GTFrame]:

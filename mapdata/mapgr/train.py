@@ -126,10 +126,15 @@ def _device(config: TrainConfig, context: _Distributed) -> torch.device:
 
 
 def batch_to_device(batch: Mapping[str, Any], device: torch.device) -> dict[str, Any]:
-    return {
+    """Tensors of a collated batch on `device`; the uint8 mask becomes float32 there (it is
+    copied as uint8, a quarter of the bytes)."""
+    moved = {
         key: value.to(device, non_blocking=True) if isinstance(value, torch.Tensor) else value
         for key, value in batch.items()
     }
+    if "mask" in moved:
+        moved["mask"] = moved["mask"].float()
+    return moved
 
 
 def _generator(seed: int, stream: int, index: int, rank: int) -> torch.Generator:
