@@ -9,6 +9,7 @@ import pytest
 
 from mapdata.cache.writer import CacheWriter
 from mapdata.convert import run_conversion
+from mapdata.executors.ray_executor import _Driver
 from mapdata.types import Discard, GTConfig, MapSample
 
 
@@ -50,3 +51,43 @@ def test_an_unknown_executor_is_refused(tmp_path: Path) -> None:
         pytest.raises(ValueError, match="unknown executor 'dask'"),
     ):
         run_conversion([Scene()], convert_nothing, writer, executor="dask")
+
+
+class RecordingRay:
+    """Just enough of the `ray` module for _Driver.stop: refs 'done-*' have finished."""
+
+    def __init__(self) -> None:
+        self.cancelled: list[tuple[str, bool]] = []
+
+    def remote(self, function: object) -> RecordingRay:
+        return self
+
+    def options(self, **options: object) -> RecordingRay:
+        return self
+
+    def cluster_resources(self) -> dict[str, float]:
+        return {"CPU": 2.0}
+
+    def wait(self, refs: list[str], num_returns: int, timeout: float) -> tuple[list, list]:
+        if timeout == 0:
+            return [r for r in refs if r.startswith("done")], [
+                r for r in refs if not r.startswith("done")
+            ]
+        return list(refs), []  # cancelled tasks end
+
+    def cancel(self, ref: str, force: bool) -> None:
+        self.cancelled.append((ref, force))
+
+
+def test_stop_cancels_only_unfinished_tasks_and_never_by_force() -> None:
+    # A forced cancel racing a task's reply aborts the driver in Ray 2.61 (docs/ray.md).
+    ray = RecordingRay()
+    driver = _Driver(ray, [])  # type: ignore[arg-type]
+    driver.refs = ["done-a", "running-b", "done-c"]
+    driver.reruns = ["running-rerun"]
+    assert driver.stop()
+    assert ray.cancelled == [("running-b", False), ("running-rerun", False)]
+    everything_done = RecordingRay()
+    driver = _Driver(everything_done, [])  # type: ignore[arg-type]
+    driver.refs = ["done-a"]
+    assert driver.stop() and everything_done.cancelled == []

@@ -100,13 +100,22 @@ class _Driver:
             return ShardOutcome(scene_id, failure=TaskFailure(scene_id, str(error), False))
 
     def stop(self) -> bool:
-        """Cancel what is still running and wait for it; True if every task has ended."""
+        """Cancel what is still running and wait for it; True if every task has ended.
+
+        Only unfinished tasks are cancelled, and without force: the task is interrupted in
+        its worker and reports back through its normal reply. (A forced cancel marks the task
+        failed in the driver at once; when its real reply was already on the way, Ray 2.x
+        aborts the driver process on "Tried to complete task that was not pending".)
+        """
         refs = self.refs + self.reruns
         if not refs:
             return True
-        for ref in refs:
-            self.ray.cancel(ref, force=True)
-        _, running = self.ray.wait(refs, num_returns=len(refs), timeout=60)
+        _, pending = self.ray.wait(refs, num_returns=len(refs), timeout=0)
+        for ref in pending:
+            self.ray.cancel(ref, force=False)
+        if not pending:
+            return True
+        _, running = self.ray.wait(pending, num_returns=len(pending), timeout=60)
         return not running
 
 
