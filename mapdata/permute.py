@@ -64,7 +64,7 @@ def ring_rotations(rings: ArcTable, num_points: int, roi: Roi | None = None) -> 
     re-closed and resampled. Rotating to start at vertex k and resampling is sampling the
     original ring at arc positions (arc(k) + d) mod length, so one arc-length table serves
     every rotation; a compiled kernel walks each rotation's segments once (the read-time hot
-    loop of collate: numpy's per-query searchsorted and gathers cost ~10x more here).
+    loop of collate: numpy's per-query searchsorted and gathers cost ~5x more here).
     """
     distinct = rings.lengths - 1
     ring, slot, shift = all_ring_shifts(distinct, num_points - 1)

@@ -12,6 +12,7 @@ a median over `--repeats`, and the pickle baseline runs in the same process on t
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import pickle
@@ -135,6 +136,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         )
         results["bytes_per_sample"] = shard_bytes(cache_dir) / n
         results["pickle_bytes_per_sample"] = pickle_path.stat().st_size / n
+        # Read as a training process would, without the written samples alive: ~10^6 live
+        # Python objects would make every cyclic-GC pass, so every read, slower.
+        samples.clear()
+        pool.clear()
+        gc.collect()
 
         results["open_seconds"] = median_seconds(lambda: MapCache(cache_dir), args.repeats, "open")
         results["pickle_load_seconds"] = median_seconds(load_pickle, args.repeats, "pickle_load")

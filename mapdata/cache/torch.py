@@ -132,6 +132,9 @@ def _normalize_in_place(points: np.ndarray, config: GTConfig) -> None:
 class MapDataset(Dataset):
     """A cache as a `torch.utils.data.Dataset` of MapSamples; batch with `dataset.collate`.
 
+    A DataLoader fetches whole batches through `__getitems__` (one flat SampleBatch per batch,
+    the fast path); `dataset[i]` gives one MapSample.
+
     Reads only the columns a training batch needs (classes, closed flags, polylines, points,
     and the mask when `with_mask`).
     """
