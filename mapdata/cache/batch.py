@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from mapdata.cache.schema import column_array, list_offsets
 from mapdata.errors import InputError
 from mapdata.types import GTConfig, MapSample
 
@@ -81,17 +82,6 @@ def _concat(arrays: list[np.ndarray], dtype: type, empty: tuple[int, ...]) -> np
     return np.concatenate(arrays).astype(dtype, copy=False)
 
 
-def _array(table: pa.Table, name: str) -> pa.Array:
-    column = table.column(name)
-    return column.combine_chunks() if column.num_chunks != 1 else column.chunk(0)
-
-
-def _offsets(array: pa.Array) -> np.ndarray:
-    """A list array's offsets as int64, relative to its first (the array may be a slice)."""
-    offsets = np.asarray(array.offsets, dtype=np.int64)
-    return offsets - offsets[0]
-
-
 def _values(array: pa.Array) -> pa.Array:
     """The values a (possibly sliced) list array refers to."""
     offsets = array.offsets
@@ -112,13 +102,17 @@ def table_to_batch(
     sample_id column need not be read). Errors name `where` and the sample."""
     if len(sample_ids) != table.num_rows:
         raise ValueError(f"{len(sample_ids)} sample ids for {table.num_rows} rows")
-    classes = _array(table, "instance_class")
-    instance_start = _offsets(classes)
-    lines = _values(_array(table, "instance_polyline"))
-    points = _values(_array(table, "instance_points"))
-    closed = _values(_array(table, "instance_closed"))
-    for name, column in (("instance_polyline", lines), ("instance_points", points)):
-        if len(column) != instance_start[-1] or len(closed) != instance_start[-1]:
+    classes = column_array(table, "instance_class")
+    instance_start = list_offsets(classes)
+    lines = _values(column_array(table, "instance_polyline"))
+    points = _values(column_array(table, "instance_points"))
+    closed = _values(column_array(table, "instance_closed"))
+    for name, column in (
+        ("instance_closed", closed),
+        ("instance_polyline", lines),
+        ("instance_points", points),
+    ):
+        if len(column) != instance_start[-1]:
             raise InputError(where, None, f"column {name!r} disagrees with instance_class")
     vertices = _values(lines).flatten().to_numpy(zero_copy_only=False)
     return SampleBatch(
@@ -126,10 +120,10 @@ def table_to_batch(
         instance_start=instance_start,
         instance_class=_values(classes).to_numpy(zero_copy_only=False),
         instance_closed=closed.to_numpy(zero_copy_only=False),
-        vertex_start=_offsets(lines),
+        vertex_start=list_offsets(lines),
         vertices=vertices.reshape(-1, 3),
         points=points.flatten().to_numpy(zero_copy_only=False).reshape(-1, config.num_points, 3),
-        masks=_unpack_masks(_array(table, "mask"), sample_ids, config, where)
+        masks=_unpack_masks(column_array(table, "mask"), sample_ids, config, where)
         if with_mask
         else None,
     )

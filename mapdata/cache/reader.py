@@ -20,7 +20,7 @@ import pyarrow.parquet as pq
 
 from mapdata.cache.batch import SampleBatch, table_to_batch
 from mapdata.cache.manifest import MANIFEST_NAME, Manifest
-from mapdata.cache.schema import COLUMN_NAMES, INDEX_COLUMNS, cache_schema, table_to_samples
+from mapdata.cache.schema import COLUMN_NAMES, INDEX_COLUMNS, empty_table, table_to_samples
 from mapdata.errors import InputError
 from mapdata.types import GTConfig, MapSample
 
@@ -262,8 +262,7 @@ class MapCache:
             tables.append(table)
             order.append(picked)
         if not tables:
-            schema = cache_schema(self.config)
-            table = pa.schema([schema.field(n) for n in columns]).empty_table()
+            table = empty_table(self.config, columns)
         else:
             table = pa.concat_tables(tables)
             if len(tables) > 1:  # rows are grouped by shard: back to the requested order
@@ -309,8 +308,7 @@ class MapCache:
             for shard in range(len(self._manifest.shards))
         ]
         if not tables:
-            schema = cache_schema(self.config)
-            return pa.schema([schema.field(n) for n in names]).empty_table()
+            return empty_table(self.config, names)
         table = pa.concat_tables(tables)
         if len(self._selected) != self._num_rows:
             table = table.take(pa.array(self._selected, pa.int64()))

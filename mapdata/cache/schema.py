@@ -192,15 +192,22 @@ def samples_to_table(samples: Sequence[MapSample], config: GTConfig) -> pa.Table
     return pa.Table.from_arrays([columns[name] for name in schema.names], schema=schema)
 
 
-def _column(table: pa.Table, name: str) -> pa.Array:
+def column_array(table: pa.Table, name: str) -> pa.Array:
+    """One column as a single Arrow array (chunks combined only when there are several)."""
     column = table.column(name)
     return column.combine_chunks() if column.num_chunks != 1 else column.chunk(0)
 
 
-def _list_offsets(array: pa.ListArray) -> np.ndarray:
-    """Offsets of a (possibly sliced) list array, relative to `array.flatten()`."""
-    offsets = array.offsets.to_numpy()
+def list_offsets(array: pa.ListArray) -> np.ndarray:
+    """Offsets (int64) of a (possibly sliced) list array, relative to `array.flatten()`."""
+    offsets = np.asarray(array.offsets, dtype=np.int64)
     return offsets - offsets[0]
+
+
+def empty_table(config: GTConfig, names: Sequence[str]) -> pa.Table:
+    """A table of no rows with these columns of the shard schema."""
+    schema = cache_schema(config)
+    return pa.schema([schema.field(name) for name in names]).empty_table()
 
 
 def _fixed_values(array: pa.FixedSizeListArray, shape: tuple[int, ...]) -> np.ndarray:
@@ -217,7 +224,7 @@ def _unpack_mask(blob: bytes | None, config: GTConfig) -> np.ndarray | None:
 
 
 def _cameras_from_array(array: pa.ListArray) -> list[list[CameraRecord]]:
-    offsets = _list_offsets(array)
+    offsets = list_offsets(array)
     struct = array.flatten()
     names = struct.field("name").to_pylist()
     paths = struct.field("path").to_pylist()
@@ -245,51 +252,51 @@ def table_to_samples(table: pa.Table, config: GTConfig, *, with_mask: bool) -> l
     names = set(table.column_names)
 
     def strings(name: str) -> list[str]:
-        return _column(table, name).to_pylist() if name in names else [""] * n
+        return column_array(table, name).to_pylist() if name in names else [""] * n
 
     sample_ids = strings("sample_id")
     datasets, splits = strings("dataset"), strings("split")
     scene_ids, locations = strings("scene_id"), strings("location")
-    stamps = (
-        _column(table, "timestamp_ns").to_numpy().tolist() if "timestamp_ns" in names else [0] * n
-    )
+    stamps = [0] * n
+    if "timestamp_ns" in names:
+        stamps = column_array(table, "timestamp_ns").to_numpy().tolist()
     unknown_pose = np.full((n, 4, 4), np.nan)
     ego2global = (
-        _fixed_values(_column(table, "ego2global"), (n, 4, 4))
+        _fixed_values(column_array(table, "ego2global"), (n, 4, 4))
         if "ego2global" in names
         else unknown_pose
     )
     lidar2ego = (
-        _fixed_values(_column(table, "lidar2ego"), (n, 4, 4))
+        _fixed_values(column_array(table, "lidar2ego"), (n, 4, 4))
         if "lidar2ego" in names
         else unknown_pose
     )
-    cameras = _cameras_from_array(_column(table, "cameras")) if "cameras" in names else None
+    cameras = _cameras_from_array(column_array(table, "cameras")) if "cameras" in names else None
 
     instance_offsets: np.ndarray | None = None
     classes = closed = points = None
     if "instance_class" in names:
-        array = _column(table, "instance_class")
-        instance_offsets = _list_offsets(array)
+        array = column_array(table, "instance_class")
+        instance_offsets = list_offsets(array)
         classes = array.flatten().to_numpy()
     if "instance_closed" in names:
-        array = _column(table, "instance_closed")
-        instance_offsets = _list_offsets(array)
+        array = column_array(table, "instance_closed")
+        instance_offsets = list_offsets(array)
         closed = array.flatten().to_numpy(zero_copy_only=False)
     if "instance_points" in names:
-        array = _column(table, "instance_points")
-        instance_offsets = _list_offsets(array)
+        array = column_array(table, "instance_points")
+        instance_offsets = list_offsets(array)
         points = _fixed_values(array.flatten(), (-1, config.num_points, 3))
     polylines: list[np.ndarray] | None = None
     if "instance_polyline" in names:
-        array = _column(table, "instance_polyline")
-        instance_offsets = _list_offsets(array)
+        array = column_array(table, "instance_polyline")
+        instance_offsets = list_offsets(array)
         lines = array.flatten()
-        vertex_offsets = _list_offsets(lines)
+        vertex_offsets = list_offsets(lines)
         vertices = _fixed_values(lines.flatten(), (-1, 3))
         bounds = vertex_offsets.tolist()
         polylines = [vertices[a:b] for a, b in itertools.pairwise(bounds)]
-    masks = _column(table, "mask").to_pylist() if with_mask else [None] * n
+    masks = column_array(table, "mask").to_pylist() if with_mask else [None] * n
 
     samples = []
     for i in range(n):
