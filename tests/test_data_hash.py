@@ -1,0 +1,115 @@
+"""Pinned data hashes of real conversions: refactors must leave the GT bit-identical.
+
+The hashes cover the cache's data columns (DESIGN.md's contract), row by row in cache order,
+not the Parquet bytes or the manifest, so a format-version bump that only adds columns or
+metadata keeps them. A change here means the GT changed: justify it in the commit and docs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from mapdata.cli.prepare_av2 import main as prepare_av2
+from mapdata.cli.prepare_nuscenes import main as prepare_nuscenes
+
+DATA_COLUMNS = (
+    "sample_id",
+    "dataset",
+    "split",
+    "scene_id",
+    "location",
+    "timestamp_ns",
+    "ego2global",
+    "lidar2ego",
+    "cameras",
+    "instance_class",
+    "instance_closed",
+    "instance_polyline",
+    "instance_points",
+    "mask",
+)
+# Pinned from main at 8aaee6f (before the layout refactor of issue 13).
+AV2_FIXTURE_HASH = "24c90cc2bfabe5249c65c2d6efa8358b55da97dc584bdc2ba050b59370f63db8"
+NUSCENES_SYNTHETIC_HASH = "a1b8e86babc9e9bea230bb1be47e8276135571862c34d04dd310a76bfaaa3ecd"
+AV2_SYNTHETIC_HASH = "f6d5de69f723784708fac75b3e0b9c2c84f05841855bc78ec27d44350ab6083b"
+
+
+def _hash_array(digest: hashlib._Hash, array: pa.Array) -> None:
+    """Feed one Arrow array into `digest`: its type, validity, offsets and values, recursively."""
+    digest.update(str(array.type).encode())
+    digest.update(np.asarray(array.is_null()).tobytes())
+    kind = array.type
+    if pa.types.is_list(kind) or pa.types.is_large_list(kind):
+        offsets = np.asarray(array.offsets, dtype=np.int64)
+        digest.update((offsets - offsets[0]).tobytes())
+        _hash_array(digest, array.values[offsets[0] : offsets[-1]])
+    elif pa.types.is_fixed_size_list(kind):
+        _hash_array(digest, array.flatten())
+    elif pa.types.is_struct(kind):
+        for index in range(kind.num_fields):
+            digest.update(kind.field(index).name.encode())
+            _hash_array(digest, array.field(index))
+    elif pa.types.is_string(kind) or pa.types.is_binary(kind):
+        for value in array.to_pylist():
+            data = value.encode() if isinstance(value, str) else (value or b"")
+            digest.update(len(data).to_bytes(8, "little") + data)
+    else:
+        digest.update(np.asarray(array.to_numpy(zero_copy_only=False)).tobytes())
+
+
+def cache_data_hash(cache_dir: Path, columns: tuple[str, ...] = DATA_COLUMNS) -> str:
+    """sha256 of the named columns over all shards in the manifest's order (so independent of
+    how the rows are split into shards and row groups)."""
+    manifest = json.loads((cache_dir / "manifest.json").read_text())
+    tables = [
+        pq.read_table(cache_dir / s["file"], columns=list(columns)) for s in manifest["shards"]
+    ]
+    table = pa.concat_tables(tables)
+    digest = hashlib.sha256()
+    for name in columns:
+        digest.update(name.encode())
+        _hash_array(digest, table.column(name).combine_chunks())
+    return digest.hexdigest()
+
+
+@pytest.mark.fixtures
+@pytest.mark.slow  # converts 640 real frames (~2 s)
+def test_av2_fixture_conversion_is_pinned(av2_sensor_val: Path, tmp_path: Path) -> None:
+    out = tmp_path / "av2"
+    argv = ["--root", str(av2_sensor_val.parent), "--split", "val", "--out", str(out)]
+    argv += ["--frames", "poses", "--hz", "10", "--workers", "1", "--shard-size", "200"]
+    assert prepare_av2(argv) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["num_samples"] == 640
+    assert cache_data_hash(out) == AV2_FIXTURE_HASH
+
+
+@pytest.mark.slow  # writes and converts a synthetic nuScenes dataset (~2 s)
+def test_synthetic_nuscenes_conversion_is_pinned(tmp_path: Path) -> None:
+    from mapdata.converters.synthetic.nuscenes import write_nuscenes
+
+    root = tmp_path / "nus"
+    write_nuscenes(root, num_scenes=6, samples_per_scene=8, seed=21, mask_resolution=None)
+    out = tmp_path / "cache"
+    argv = ["--root", str(root), "--version", "v1.0-mini", "--split", "mini_train"]
+    argv += ["--out", str(out), "--workers", "1", "--shard-size", "16"]
+    assert prepare_nuscenes(argv) == 0
+    assert cache_data_hash(out) == NUSCENES_SYNTHETIC_HASH
+
+
+def test_synthetic_av2_sensor_conversion_is_pinned(tmp_path: Path) -> None:
+    from mapdata.converters.synthetic.av2 import SyntheticAv2Log, write_av2_split
+
+    specs = [SyntheticAv2Log(f"log-{seed}", seed=seed, num_sweeps=6) for seed in (5, 6)]
+    write_av2_split(tmp_path / "av2", "val", specs)
+    out = tmp_path / "cache"
+    argv = ["--root", str(tmp_path / "av2"), "--split", "val", "--out", str(out)]
+    assert prepare_av2([*argv, "--workers", "1", "--shard-size", "5"]) == 0
+    assert cache_data_hash(out) == AV2_SYNTHETIC_HASH
