@@ -378,7 +378,6 @@ def caches(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {"nuscenes": write_nuscenes_cache(root), "av2": write_av2_cache(root)}
 
 
-@pytest.mark.slow  # converts a synthetic nuScenes and AV2 dataset (~10 s)
 @pytest.mark.parametrize("dataset", ["nuscenes", "av2"])
 def test_from_cached_sample_equals_the_adapter_orderings(
     caches: dict[str, Path], dataset: str

@@ -1,0 +1,187 @@
+"""import_maptr_results: MapTR result JSON -> predictions Parquet -> evaluate_map, and bad files."""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from mapdata.cache.reader import MapCache
+from mapdata.cli.evaluate_map import main as evaluate_main
+from mapdata.cli.import_maptr_results import main as import_main
+from mapdata.compat import MapTRInstanceLines
+from mapdata.compat.maptr_results import gt_frame_from_maptr, sample_id_of_token
+from mapdata.eval.predictions import read_predictions
+from mapdata.types import CLASS_NAMES
+from tests.maptr_caches import write_av2_cache, write_nuscenes_cache
+
+
+@pytest.fixture(scope="module")
+def caches(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("maptr_results")
+    return {"nuscenes": write_nuscenes_cache(root), "av2": write_av2_cache(root)}
+
+
+def token_of(dataset: str, scene_id: str, timestamp_ns: int, sample_id: str) -> str:
+    """The baseline's sample token: nuScenes' own; AV2 `log_id + '_' + str(ts)`."""
+    return f"{scene_id}_{timestamp_ns}" if dataset == "av2" else sample_id
+
+
+def gt_as_results(cache_dir: Path) -> dict[str, Any]:
+    """The cache's GT as a MapTR result JSON: per sample, its instances' vertices in MapTR
+    axes (as the baseline's `_format_gt` lists `gt_vec.coords`), score 1."""
+    cache = MapCache(cache_dir)
+    dataset = cache.manifest["dataset"]
+    results = []
+    for sample in cache:
+        lines = MapTRInstanceLines.from_sample(sample, cache.config)
+        vectors = []
+        for line, label in zip(lines.instance_list, lines.instance_labels, strict=True):
+            pts = [list(point) for point in line.coords]
+            vectors.append(
+                dict(
+                    pts=pts,
+                    pts_num=len(pts),
+                    cls_name=CLASS_NAMES[label],
+                    type=label,
+                    confidence_level=1.0,
+                )
+            )
+        token = token_of(dataset, sample.scene_id, sample.timestamp_ns, sample.sample_id)
+        results.append(dict(sample_token=token, vectors=vectors))
+    return {"meta": {"use_camera": True}, "results": results}
+
+
+@pytest.mark.parametrize("dataset", ["nuscenes", "av2"])
+def test_gt_round_trip_scores_map_1(
+    caches: dict[str, Path], dataset: str, tmp_path: Path, capsys
+) -> None:
+    gt_dir = caches[dataset]
+    results = tmp_path / "results.json"
+    results.write_text(json.dumps(gt_as_results(gt_dir)))
+    pred = tmp_path / "pred.parquet"
+    assert import_main(["--results", str(results), "--gt", str(gt_dir), "--out", str(pred)]) == 0
+    summary = capsys.readouterr().out.strip().splitlines()[-1]
+    cache = MapCache(gt_dir)
+    assert summary.startswith(f"imported {len(cache)} samples") and f"({dataset})" in summary
+    # The imported polylines are the cache's, back in its GT frame.
+    imported = read_predictions(pred)
+    assert list(imported) == cache.sample_ids
+    total = 0
+    for sample in cache:
+        classes, scores, polylines = imported[sample.sample_id]
+        order = np.argsort(sample.instance_class, kind="stable")
+        assert classes.tolist() == sample.instance_class[order].tolist()
+        assert (scores == 1.0).all()
+        for line, row in zip(polylines, order, strict=True):
+            np.testing.assert_allclose(line, sample.instance_polyline[row][:, :2], atol=1e-5)
+        total += len(classes)
+    assert total > 20
+    out_json = tmp_path / "ap.json"
+    argv = ["--gt", str(gt_dir), "--pred", str(pred), "--json", str(out_json)]
+    assert evaluate_main(argv) == 0
+    ap = json.loads(out_json.read_text())
+    assert ap["mAP_1"] == 1.0 and ap["mAP_2"] == 1.0 and ap["num_samples"] == len(cache)
+
+
+def test_axes_and_tokens_hand_examples() -> None:
+    # 10 m forward, 2 m left is (x right, y forward) = (-2, 10) in nuScenes' MapTR axes.
+    assert gt_frame_from_maptr("nuscenes", np.array([[-2.0, 10.0]])).tolist() == [[10.0, 2.0]]
+    assert gt_frame_from_maptr("av2", np.array([[10.0, 2.0, 0.5]])).tolist() == [[10.0, 2.0]]
+    log = "7fab2350-2c8b-3a8e-8b58-3d7ad8bbc3e9"
+    assert sample_id_of_token("av2", f"{log}_315966265259836000") == f"{log}/315966265259836000"
+    assert sample_id_of_token("nuscenes", "ca9a282c9e77460f8360f564131a8af5") == (
+        "ca9a282c9e77460f8360f564131a8af5"
+    )
+    with pytest.raises(ValueError, match="log_id"):
+        sample_id_of_token("av2", f"{log}/315966265259836000")
+
+
+def _first_vector(document: dict[str, Any]) -> dict[str, Any]:
+    return next(r for r in document["results"] if r["vectors"])["vectors"][0]
+
+
+def _break(document: dict[str, Any], how: str) -> str:
+    """Apply one defect; return the text the error message must contain."""
+    records = document["results"]
+    if how == "no results":
+        document.pop("results")
+        return "'results' list"
+    if how == "unknown token":
+        records[1]["sample_token"] = "not-a-sample"
+        return "results[1]"
+    if how == "duplicate":
+        records.append(copy.deepcopy(records[0]))
+        return "a second record"
+    vector = _first_vector(document)
+    if how == "one point":
+        vector["pts"] = vector["pts"][:1]
+        vector["pts_num"] = 1
+        return "needs >= 2"
+    if how == "nan":
+        vector["pts"][0][0] = float("nan")
+        return "non-finite"
+    if how == "pts_num":
+        vector["pts_num"] = 999
+        return "'pts_num' is 999"
+    if how == "score":
+        vector.pop("confidence_level")
+        return "confidence_level"
+    if how == "class":
+        vector["cls_name"] = "centerline"
+        return "--skip-unknown-classes"
+    raise AssertionError(how)
+
+
+DEFECTS = [
+    "no results",
+    "unknown token",
+    "duplicate",
+    "one point",
+    "nan",
+    "pts_num",
+    "score",
+    "class",
+]
+
+
+@pytest.mark.parametrize("how", DEFECTS)
+def test_bad_results_exit_2_naming_file_and_record(
+    caches: dict[str, Path], tmp_path: Path, capsys, how: str
+) -> None:
+    gt_dir = caches["av2"]
+    document = gt_as_results(gt_dir)
+    expected = _break(document, how)
+    results = tmp_path / "bad.json"
+    results.write_text(json.dumps(document))
+    pred = tmp_path / "pred.parquet"
+    assert import_main(["--results", str(results), "--gt", str(gt_dir), "--out", str(pred)]) == 2
+    error = capsys.readouterr().err
+    assert str(results) in error and expected in error
+    if how not in ("no results",):
+        assert "results[" in error
+    assert not pred.exists()
+
+
+def test_malformed_json_and_skipped_classes_are_reported(
+    caches: dict[str, Path], tmp_path: Path, capsys
+) -> None:
+    gt_dir = caches["nuscenes"]
+    results = tmp_path / "results.json"
+    results.write_text('{"results": [')
+    pred = tmp_path / "pred.parquet"
+    argv = ["--results", str(results), "--gt", str(gt_dir), "--out", str(pred)]
+    assert import_main(argv) == 2
+    assert "malformed JSON" in capsys.readouterr().err
+    document = gt_as_results(gt_dir)
+    _first_vector(document)["cls_name"] = "centerline"
+    document["results"] = document["results"][:-1]  # one GT sample without a record
+    results.write_text(json.dumps(document))
+    assert import_main([*argv, "--skip-unknown-classes"]) == 0
+    summary = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "skipped 1 predictions (centerline: 1)" in summary
+    assert "1 GT samples without a result record" in summary
