@@ -288,7 +288,8 @@ class MapTRInstanceLines:
         lengths = shapely.length(geoms)
         coords = [shapely.get_coordinates(g, include_z=dim == 3) for g in geoms]
         labels = list(self.instance_labels)
-        # Every ordering to resample: (instance, slot, geometry, reversed copy of a line?)
+        # Every ordering to resample: its instance, its slot, its vertices, and whether it is a
+        # line's reversed copy (sampled forward, then flipped, as the baseline does).
         rows, slot_of, pieces, flip = [], [], [], []
         for index, vertices in enumerate(coords):
             centerline = not both_directions and labels[index] == CENTERLINE_LABEL
@@ -311,11 +312,11 @@ class MapTRInstanceLines:
                 pieces.append(rotation)
                 flip.append(False)
         counts = np.array([len(p) for p in pieces])
-        ring_geoms = shapely.linestrings(
+        ordering_geoms = shapely.linestrings(
             np.concatenate(pieces), indices=np.repeat(np.arange(len(pieces)), counts)
         )
         rows_array = np.array(rows)
-        sampled = self._sample(ring_geoms, lengths[rows_array], dim)
+        sampled = self._sample(ordering_geoms, lengths[rows_array], dim)
         flipped = np.array(flip)
         sampled[flipped] = sampled[flipped, ::-1]
         sampled = sampled.astype(np.float32)
