@@ -1,7 +1,8 @@
 """manifest.json: what a cache holds, how it was made, and which shards are complete.
 
 The manifest is the single source of truth: a shard file not listed here is not part of the
-cache. It is rewritten atomically (temporary file, fsync, rename) after every shard.
+cache. It is rewritten atomically (temporary file, fsync, rename) after every shard. It
+records the cache's identity (mapdata.cache.identity): dataset/split, GTConfig, source options.
 """
 
 from __future__ import annotations
@@ -9,11 +10,22 @@ from __future__ import annotations
 import json
 import os
 import re
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from mapdata.cache.durable import fsync_dir, write_all
+from mapdata.cache.identity import (
+    OVERWRITE_HINT,
+    SourceOptions,
+    SourceValue,
+    accepted_config_hashes,
+    check_source_options,
+    config_differences,
+    source_option_differences,
+)
 from mapdata.cache.schema import FORMAT_VERSION
 from mapdata.errors import InputError
 from mapdata.types import GTConfig
@@ -71,6 +83,8 @@ class Manifest:
     config: GTConfig
     library_version: str
     versions: dict[str, str] = field(default_factory=dict)
+    # None: written before source options were recorded (the first resume records them).
+    source_options: SourceOptions | None = None
     shards: list[ShardInfo] = field(default_factory=list)
     discards: dict[str, str] = field(default_factory=dict)
     created_at: str = field(default_factory=_now)
@@ -98,22 +112,40 @@ class Manifest:
             raise ValueError(f"shard {info.file} is already listed in the manifest")
         self.shards.append(info)
 
-    def check_same_run(self, config: GTConfig, dataset: str, split: str, path: str | Path) -> None:
-        """Refuse to add to a cache of another dataset/split or config (InputError naming
-        `path`, the manifest, and every differing config field)."""
+    def check_same_run(
+        self,
+        config: GTConfig,
+        dataset: str,
+        split: str,
+        path: str | Path,
+        source_options: Mapping[str, SourceValue] | None = None,
+    ) -> None:
+        """Refuse to add to a cache of another dataset/split, config or source options
+        (InputError naming `path`, the manifest, and every differing field). A manifest that
+        recorded no source options (older mapdata) takes this run's."""
         if (self.dataset, self.split) != (dataset, split):
             raise InputError(
                 path,
                 None,
                 f"cache holds {self.dataset}/{self.split}, this run writes {dataset}/{split}; "
-                "pass overwrite to replace it",
+                f"{OVERWRITE_HINT}",
             )
         if self.config.config_hash != config.config_hash:
             changes = "; ".join(config_differences(self.config, config))
             raise InputError(
+                path, None, f"cache was made with another config ({changes}); {OVERWRITE_HINT}"
+            )
+        options = check_source_options(source_options, path)
+        if self.source_options is None:
+            self.source_options = options
+            return
+        changes = source_option_differences(self.source_options, options)
+        if changes:
+            raise InputError(
                 path,
                 None,
-                f"cache was made with another config ({changes}); pass overwrite to replace it",
+                f"cache was made with other source options ({'; '.join(changes)}); "
+                f"{OVERWRITE_HINT}",
             )
 
     def to_dict(self) -> dict[str, Any]:
@@ -125,7 +157,7 @@ class Manifest:
             "config": self.config.to_dict(),
             "config_hash": self.config.config_hash,
             "raster_shape": list(self.config.raster_shape),
-            "num_orderings": self.config.num_orderings,
+            "source_options": self.source_options,
             "library_version": self.library_version,
             "versions": dict(sorted(self.versions.items())),
             "shards": [asdict(shard) for shard in self.shards],
@@ -138,11 +170,7 @@ class Manifest:
         """Write atomically: a crash leaves either the old or the new manifest, never half."""
         path = Path(path)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        with open(tmp, "w", encoding="utf-8") as handle:
-            json.dump(self.to_dict(), handle, indent=1, sort_keys=False)
-            handle.write("\n")
-            handle.flush()
-            os.fsync(handle.fileno())
+        write_all(tmp, (json.dumps(self.to_dict(), indent=1) + "\n").encode())
         os.replace(tmp, path)
         fsync_dir(path.parent)
 
@@ -169,13 +197,18 @@ class Manifest:
                 f"(<= {FORMAT_VERSION}); upgrade mapdata",
             )
         try:
-            config = GTConfig.from_dict(data["config"])
+            stored_config = dict(data["config"])
+            # Manifests of older mapdata hold the read-time `ordering` in their config.
+            legacy_ordering = stored_config.pop("ordering", None)
+            config = GTConfig.from_dict(stored_config)
+            hashes = accepted_config_hashes(config, legacy_ordering)
             manifest = cls(
                 dataset=str(data["dataset"]),
                 split=str(data["split"]),
                 config=config,
                 library_version=str(data["library_version"]),
                 versions={str(k): str(v) for k, v in data.get("versions", {}).items()},
+                source_options=_load_source_options(data.get("source_options"), path),
                 shards=[ShardInfo.from_dict(s) for s in data["shards"]],
                 discards={str(k): str(v) for k, v in data.get("discarded_samples", {}).items()},
                 created_at=str(data["created_at"]),
@@ -183,7 +216,7 @@ class Manifest:
             )
         except (KeyError, TypeError, ValueError, AttributeError) as error:
             raise InputError(path, None, f"malformed manifest: {error!r}") from error
-        if data.get("config_hash") != config.config_hash:
+        if data.get("config_hash") not in hashes:
             raise InputError(
                 path, None, "config_hash does not match the stored config (manifest edited?)"
             )
@@ -203,16 +236,9 @@ class Manifest:
         return manifest
 
 
-def fsync_dir(directory: str | Path) -> None:
-    """Make a rename in `directory` durable."""
-    fd = os.open(directory, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def config_differences(old: GTConfig, new: GTConfig) -> list[str]:
-    """Human-readable `field: old -> new` for every field that differs."""
-    a, b = old.to_dict(), new.to_dict()
-    return [f"{key}: {a[key]!r} -> {b[key]!r}" for key in sorted(a) if a[key] != b[key]]
+def _load_source_options(data: object, path: Path) -> SourceOptions | None:
+    if data is None:
+        return None
+    if not isinstance(data, dict):
+        raise ValueError(f"source_options must be a JSON object, got {data!r}")
+    return check_source_options(data, path)

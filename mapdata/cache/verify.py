@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from mapdata.cache.durable import sha256_file
 from mapdata.cache.manifest import MANIFEST_NAME, Manifest, shard_index
 
 
@@ -23,14 +23,6 @@ class VerifyReport:
     @property
     def ok(self) -> bool:
         return not self.problems
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def verify_cache(path: str | Path) -> VerifyReport:
@@ -51,7 +43,7 @@ def verify_cache(path: str | Path) -> VerifyReport:
         if not shard.is_file():
             report.problems.append(f"{shard}: missing (listed in the manifest)")
             continue
-        digest = _sha256(shard)
+        digest = sha256_file(shard)
         if digest != info.sha256:
             report.problems.append(
                 f"{shard}: sha256 {digest} != manifest {info.sha256} (file changed or corrupt)"
