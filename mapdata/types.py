@@ -32,14 +32,19 @@ PAD_VALUE = -10000.0
 
 
 def num_orderings(num_points: int, mode: str) -> int:
-    """P for `mode`: num_points − 1 (maptr_v2) or twice that (full); never fewer than the 2
-    orderings of an open line."""
+    """P, the padded number of permutation-equivalent orderings per instance, for `mode`:
+    num_points − 1 (maptr_v2) or twice that (full); never fewer than the 2 of an open line."""
+    if mode not in ORDERINGS:
+        raise ValueError(f"ordering must be one of {ORDERINGS}, got {mode!r}")
     return max(2, (num_points - 1) * (2 if mode == "full" else 1))
 
 
 @dataclass(frozen=True)
 class GTConfig:
     """Every knob that changes the ground truth; its hash names a cache.
+
+    Orderings are derived at read time, so their mode (`ORDERINGS`) is an argument of the
+    readers (`MapDataset`, `collate_batch`, `maptr_targets`), not a field here.
 
     roi is (x_min, y_min, x_max, y_max) in metres in the GT frame (x forward, y left).
     The raster has H = (x_max - x_min) / resolution rows and W = (y_max - y_min) / resolution
@@ -50,7 +55,6 @@ class GTConfig:
     num_points: int = 20
     origin: str = "ego"
     gt_style: str = "maptrv2"
-    ordering: str = "maptr_v2"
     classes: tuple[str, ...] = CLASS_NAMES
     resolution: float = 0.3
     thickness: int = 3
@@ -74,8 +78,6 @@ class GTConfig:
             raise ValueError(f"GTConfig.origin must be one of {ORIGINS}, got {self.origin!r}")
         if self.gt_style not in GT_STYLES:
             raise ValueError(f"GTConfig.gt_style must be one of {GT_STYLES}, got {self.gt_style!r}")
-        if self.ordering not in ORDERINGS:
-            raise ValueError(f"GTConfig.ordering must be one of {ORDERINGS}, got {self.ordering!r}")
         if self.classes != CLASS_NAMES:
             raise ValueError(f"GTConfig.classes must be {CLASS_NAMES}, got {self.classes!r}")
         if not (isinstance(self.resolution, int | float) and self.resolution > 0):
@@ -100,11 +102,6 @@ class GTConfig:
         width = round((y_max - y_min) / self.resolution)
         channels = 1 if self.merged_mask else len(self.classes)
         return channels, height, width
-
-    @property
-    def num_orderings(self) -> int:
-        """P, the padded number of permutation-equivalent orderings per instance."""
-        return num_orderings(self.num_points, self.ordering)
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)

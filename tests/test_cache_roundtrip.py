@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 from mapdata.cache.reader import MapCache
 from mapdata.cache.schema import samples_to_table, table_to_samples
 from mapdata.cache.synthetic import synthetic_samples
-from mapdata.cache.writer import CacheWriter, write_shard
+from mapdata.cache.shards import write_shard
+from mapdata.cache.writer import CacheWriter
 from mapdata.errors import InputError
 from mapdata.types import CameraRecord, GTConfig, MapSample
 
@@ -213,7 +214,7 @@ def test_interval_keeps_every_kth_frame_of_each_scene(
     small_cache: tuple[Path, list[MapSample]],
 ) -> None:
     path, samples = small_cache
-    cache = MapCache(path, interval=4)
+    cache = MapCache(path, interval=4, interval_scope="scene")
     # scene 0 has frames 0..5 -> 0, 4; scene zzz has frames 6..10 -> 6, 10.
     assert cache.sample_ids == [samples[i].sample_id for i in (0, 4, 6, 10)]
     assert [s.sample_id for s in cache] == cache.sample_ids

@@ -6,15 +6,25 @@ import json
 
 import pytest
 
-from mapdata.types import GTConfig
+from mapdata.types import GTConfig, num_orderings
 
 
 def test_default_raster_shape_and_orderings() -> None:
     config = GTConfig()
     assert config.raster_shape == (3, 200, 100)
-    assert config.num_orderings == 19
-    assert GTConfig(ordering="full").num_orderings == 38
+    assert num_orderings(config.num_points, "maptr_v2") == 19
+    assert num_orderings(config.num_points, "full") == 38
+    assert num_orderings(2, "maptr_v2") == 2
     assert GTConfig(merged_mask=True).raster_shape == (1, 200, 100)
+    with pytest.raises(ValueError, match="ordering"):
+        num_orderings(20, "v4")
+
+
+def test_ordering_is_not_part_of_the_config() -> None:
+    """Orderings are derived at read time: the mode is no GTConfig field and no hash input."""
+    assert "ordering" not in GTConfig().to_dict()
+    with pytest.raises(TypeError):
+        GTConfig(ordering="full")  # type: ignore[call-arg]
 
 
 def test_json_round_trip_and_hash_is_stable() -> None:
@@ -36,7 +46,6 @@ def test_json_round_trip_and_hash_is_stable() -> None:
         ({"num_points": 2.5}, "num_points"),
         ({"origin": "lidar_top"}, "origin"),
         ({"gt_style": "maptr"}, "gt_style"),
-        ({"ordering": "v4"}, "ordering"),
         ({"resolution": 0}, "resolution"),
         ({"resolution": 0.7}, "resolution"),
         ({"thickness": 0}, "thickness"),

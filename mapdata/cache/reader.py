@@ -1,5 +1,10 @@
 """Read a cache: samples by index or sample id in O(1), iteration, column projection, interval.
 
+`interval=k` selects frames as a validation protocol does: "split" scope (the default) is
+MapTRv2's AV2 selection, every k-th frame of the whole split sorted by timestamp (hustvl/MapTR
+maptrv2, `CustomAV2OfflineLocalMapDataset.load_annotations`: `sorted(samples, key=timestamp)
+[::load_interval]`, load_interval=4 for val); "scene" scope takes every k-th frame of each scene.
+
 Opening reads the manifest and the index columns (sample_id, scene_id, timestamp_ns) of every
 shard once; a lookup then decodes only the one Parquet row group that holds the row. Parquet
 files are opened lazily per process, so a MapCache can be pickled into DataLoader workers
@@ -45,6 +50,36 @@ def _open_parquet(path: Path) -> pq.ParquetFile:
         raise InputError(path, None, f"unreadable (truncated or corrupt?): {error}") from error
 
 
+INTERVAL_SCOPES = ("split", "scene")
+
+
+def _every_kth_of_split(
+    scene_ids: np.ndarray, stamps: np.ndarray, sample_ids: Sequence[str], interval: int
+) -> np.ndarray:
+    """Row numbers (ascending) of every `interval`-th frame of all rows sorted by timestamp
+    (ties, never seen in real logs, broken by scene id then sample id: deterministic)."""
+    rows = np.arange(len(scene_ids))
+    if interval == 1:
+        return rows
+    _, scene_codes = np.unique(scene_ids, return_inverse=True)
+    _, id_codes = np.unique(np.asarray(sample_ids, dtype=object), return_inverse=True)
+    order = np.lexsort((id_codes, scene_codes, stamps))
+    return np.sort(order[::interval])
+
+
+def select_rows(
+    scene_ids: np.ndarray,
+    stamps: np.ndarray,
+    sample_ids: Sequence[str],
+    interval: int,
+    scope: str,
+) -> np.ndarray:
+    """Row numbers (ascending) that `interval` keeps in `scope` ("split" or "scene")."""
+    if scope == "split":
+        return _every_kth_of_split(scene_ids, stamps, sample_ids, interval)
+    return _every_kth_per_scene(scene_ids, stamps, interval)
+
+
 def _every_kth_per_scene(scene_ids: np.ndarray, stamps: np.ndarray, interval: int) -> np.ndarray:
     """Row numbers (ascending) of every `interval`-th frame of each scene, by timestamp."""
     rows = np.arange(len(scene_ids))
@@ -62,9 +97,11 @@ def _every_kth_per_scene(scene_ids: np.ndarray, stamps: np.ndarray, interval: in
 class MapCache:
     """A read-only view of a cache directory.
 
-    `interval` keeps every k-th frame of each scene (AV2 validation uses 4). `columns` limits
-    the decoded columns (sample_id, scene_id and timestamp_ns are always present); the mask is
-    read and unpacked only when `with_mask` is true.
+    `interval` keeps every k-th frame, of the whole split by timestamp (`interval_scope`
+    "split", the baseline's AV2 validation protocol with 4) or of each scene ("scene").
+    `all_sample_ids` lists every row before that selection. `columns` limits the decoded
+    columns (sample_id, scene_id and timestamp_ns are always present); the mask is read and
+    unpacked only when `with_mask` is true.
     """
 
     def __init__(
@@ -72,16 +109,22 @@ class MapCache:
         path: str | Path,
         *,
         interval: int = 1,
+        interval_scope: str = "split",
         columns: Sequence[str] | None = None,
         with_mask: bool = False,
         row_group_cache: int = 4,
     ) -> None:
         if isinstance(interval, bool) or not isinstance(interval, int) or interval < 1:
             raise ValueError(f"interval must be an int >= 1, got {interval!r}")
+        if interval_scope not in INTERVAL_SCOPES:
+            raise ValueError(
+                f"interval_scope must be one of {INTERVAL_SCOPES}, got {interval_scope!r}"
+            )
         self.path = Path(path)
         self._manifest = Manifest.load(self.path / MANIFEST_NAME)
         self.config: GTConfig = self._manifest.config
         self.interval = interval
+        self.interval_scope = interval_scope
         self.with_mask = with_mask
         self._columns = self._resolve_columns(columns)
         self._row_group_cache_size = max(1, row_group_cache)
@@ -126,7 +169,7 @@ class MapCache:
         self._group_starts = group_starts
         all_scenes = np.concatenate(scenes) if scenes else np.zeros(0, object)
         all_stamps = np.concatenate(stamps) if stamps else np.zeros(0, np.int64)
-        selected = _every_kth_per_scene(all_scenes, all_stamps, self.interval)
+        selected = select_rows(all_scenes, all_stamps, ids, self.interval, self.interval_scope)
         shard_starts = np.r_[0, np.cumsum(shard_rows)].astype(np.int64)
         self._shard = (np.searchsorted(shard_starts, selected, side="right") - 1).astype(np.int64)
         self._row = selected - shard_starts[self._shard]
@@ -137,6 +180,7 @@ class MapCache:
             self._group[rows] = np.searchsorted(starts, self._row[rows], side="right") - 1
         self._selected = selected
         self._num_rows = len(ids)
+        self.all_sample_ids: list[str] = ids
         self.sample_ids: list[str] = [ids[i] for i in selected]
         self.scene_ids: list[str] = [str(all_scenes[i]) for i in selected]
         self.timestamps_ns: np.ndarray = all_stamps[selected]
@@ -223,7 +267,10 @@ class MapCache:
         """The sample with this id (KeyError naming the cache if absent or skipped by interval)."""
         position = self._position.get(sample_id)
         if position is None:
-            raise KeyError(f"{sample_id!r} is not in {self.path} (interval={self.interval})")
+            raise KeyError(
+                f"{sample_id!r} is not in {self.path} "
+                f"(interval={self.interval}, interval_scope={self.interval_scope!r})"
+            )
         return self[position]
 
     def index_of(self, sample_id: str) -> int:
@@ -324,5 +371,5 @@ class MapCache:
         m = self._manifest
         return (
             f"MapCache({str(self.path)!r}, {m.dataset}/{m.split}, {len(self)} samples, "
-            f"interval={self.interval})"
+            f"interval={self.interval}, interval_scope={self.interval_scope!r})"
         )

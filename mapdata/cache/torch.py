@@ -31,7 +31,7 @@ def collate_samples(
     *,
     normalize: bool = True,
     dims: int = 2,
-    ordering: str | None = None,
+    ordering: str = "maptr_v2",
 ) -> dict[str, Any]:
     """`collate_batch` of decoded MapSamples."""
     batch = SampleBatch.from_samples(samples, config)
@@ -44,9 +44,9 @@ def collate_batch(
     *,
     normalize: bool = True,
     dims: int = 2,
-    ordering: str | None = None,
+    ordering: str = "maptr_v2",
 ) -> dict[str, Any]:
-    """Pad a batch into tensors.
+    """Pad a batch into tensors, with the `ordering` mode's orderings (`mapdata.permute`).
 
     Keys: "sample_id" list[str]; "classes" int64 [B, Nmax] (-1 where padded);
     "instance_valid" bool [B, Nmax]; "points" float32 [B, Nmax, num_points, dims];
@@ -59,11 +59,9 @@ def collate_batch(
     """
     if dims not in (2, 3):
         raise ValueError(f"dims must be 2 or 3, got {dims}")
-    mode = config.ordering if ordering is None else ordering
-    if mode not in ORDERINGS:
-        raise ValueError(f"ordering must be one of {ORDERINGS}, got {mode!r}")
+    mode = ordering
     num_points = config.num_points
-    slots = num_orderings(num_points, mode)
+    slots = num_orderings(num_points, mode)  # ValueError naming `ordering` if unknown
     size = len(batch)
     counts = batch.instance_counts
     n_max = max(1, int(counts.max()) if size else 1)
@@ -136,7 +134,8 @@ class MapDataset(Dataset):
     the fast path); `dataset[i]` gives one MapSample.
 
     Reads only the columns a training batch needs (classes, closed flags, polylines, points,
-    and the mask when `with_mask`).
+    and the mask when `with_mask`). `interval` / `interval_scope` select frames as `MapCache`
+    does; `ordering` is the orderings mode of `collate` (a read-time choice, any cache).
     """
 
     def __init__(
@@ -144,14 +143,18 @@ class MapDataset(Dataset):
         path: str | Path,
         *,
         interval: int = 1,
+        interval_scope: str = "split",
         normalize: bool = True,
         dims: int = 2,
-        ordering: str | None = None,
+        ordering: str = "maptr_v2",
         with_mask: bool = True,
     ) -> None:
+        if ordering not in ORDERINGS:
+            raise ValueError(f"ordering must be one of {ORDERINGS}, got {ordering!r}")
         self.cache = MapCache(
             path,
             interval=interval,
+            interval_scope=interval_scope,
             columns=[*TRAINING_COLUMNS, "instance_points"],
             with_mask=with_mask,
         )
@@ -161,8 +164,6 @@ class MapDataset(Dataset):
         self.ordering = ordering
         if dims not in (2, 3):
             raise ValueError(f"dims must be 2 or 3, got {dims}")
-        if ordering is not None and ordering not in ORDERINGS:
-            raise ValueError(f"ordering must be one of {ORDERINGS}, got {ordering!r}")
 
     def __len__(self) -> int:
         return len(self.cache)

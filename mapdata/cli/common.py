@@ -44,7 +44,6 @@ def add_conversion_options(parser: argparse.ArgumentParser, default_origin: str)
     group.add_argument("--thickness", type=int, default=defaults.thickness, help="px")
     group.add_argument("--fill-ped-crossing", action="store_true")
     group.add_argument("--merged-mask", action="store_true", help="one merged mask channel")
-    group.add_argument("--ordering", choices=["maptr_v2", "full"], default=defaults.ordering)
     run = parser.add_argument_group("run")
     run.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     run.add_argument("--limit", type=int, default=None, help="stop after N new samples")
@@ -62,7 +61,6 @@ def config_from_args(args: argparse.Namespace) -> GTConfig:
         roi=args.roi,
         num_points=args.num_points,
         origin=args.origin,
-        ordering=args.ordering,
         resolution=args.resolution,
         thickness=args.thickness,
         fill_ped_crossing=args.fill_ped_crossing,

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from mapdata.permute import permute
-from mapdata.types import PAD_VALUE, GTConfig, MapSample
+from mapdata.types import ORDERINGS, PAD_VALUE, GTConfig, MapSample
 
 # MapTRv2's thickness of the auxiliary BEV mask lines (VectorizedLocalMap's default).
 MAPTR_MASK_THICKNESS = 3
@@ -69,8 +69,9 @@ def maptr_layout(dataset: str, config: GTConfig) -> MapTRLayout:
 
 @dataclass(frozen=True)
 class MapTRTargets:
-    """labels int64 [N]; orderings float32 [N, num_points - 1, num_points, 2] (metric, MapTR
-    axes, padded with -10000); mask uint8 [1, bev_h, bev_w]; instance order as MapTR's."""
+    """labels int64 [N]; orderings float32 [N, P, num_points, 2] (P = num_points - 1 for
+    maptr_v2, metric, MapTR axes, padded with -10000); mask uint8 [1, bev_h, bev_w]; instance
+    order as MapTR's."""
 
     labels: torch.Tensor
     orderings: torch.Tensor
@@ -94,14 +95,23 @@ def maptr_mask(
     return mask
 
 
-def maptr_targets(sample: MapSample, config: GTConfig, dataset: str | None = None) -> MapTRTargets:
-    """What MapTRv2's pipeline hands its head for this cached sample (2D)."""
+def maptr_targets(
+    sample: MapSample,
+    config: GTConfig,
+    dataset: str | None = None,
+    *,
+    ordering: str = "maptr_v2",
+) -> MapTRTargets:
+    """What MapTRv2's pipeline hands its head for this cached sample (2D). `ordering` is the
+    orderings mode (MapTRv2's own is maptr_v2; "full" gives P = 2 (num_points - 1))."""
+    if ordering not in ORDERINGS:
+        raise ValueError(f"ordering must be one of {ORDERINGS}, got {ordering!r}")
     layout = maptr_layout(dataset or sample.dataset, config)
     order = np.argsort(sample.instance_class, kind="stable")  # grouped by class, as MapTR
     polylines = [sample.instance_polyline[i].astype(np.float64) for i in order]
     closed = sample.instance_closed[order]
     orderings, valid = permute(
-        [line[:, :2] for line in polylines], closed, config.num_points, "maptr_v2", config.roi
+        [line[:, :2] for line in polylines], closed, config.num_points, ordering, config.roi
     )
     mapped = np.where(valid[..., None, None], layout.from_gt_frame(orderings), PAD_VALUE)
     return MapTRTargets(
