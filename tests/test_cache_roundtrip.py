@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 
 from mapdata.cache.reader import MapCache
 from mapdata.cache.schema import samples_to_table, table_to_samples
-from mapdata.cache.synthetic import synthetic_samples
 from mapdata.cache.shards import write_shard
+from mapdata.cache.synthetic import synthetic_samples
 from mapdata.cache.writer import CacheWriter
 from mapdata.errors import InputError
 from mapdata.types import CameraRecord, GTConfig, MapSample
