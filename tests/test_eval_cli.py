@@ -168,3 +168,97 @@ def test_cli_unwritable_json_exits_1(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert main(["--gt", str(cache), "--pred", str(pred), "--json", str(out)]) == 1
     assert "cannot write" in capsys.readouterr().err
     assert main(["--gt", str(cache), "--pred", str(pred), "--workers", "0"]) == 2
+
+
+# Two scenes of 6 and 5 frames, interleaved in time (frame counts not multiples of 4).
+SCENE_FRAMES = {
+    f"{scene}/{stamp}": (scene, stamp)
+    for scene, first, count in (("log-a", 0, 6), ("log-b", 5, 5))
+    for stamp in range(first * 10**8, (first + 10 * count) * 10**8, 10**9)
+}
+
+
+def write_scenes_cache(directory: Path) -> Path:
+    """A cache of SCENE_FRAMES, one divider per frame."""
+    config = GTConfig()
+    with CacheWriter(directory, config, "synthetic", "val", shard_size=4) as writer:
+        for sample_id, (scene, stamp) in SCENE_FRAMES.items():
+            writer.add(
+                make_sample(
+                    sample_id=sample_id,
+                    dataset="synthetic",
+                    split="val",
+                    scene_id=scene,
+                    location="nowhere",
+                    timestamp_ns=stamp,
+                    ego2global=np.eye(4),
+                    lidar2ego=np.eye(4),
+                    cameras=[],
+                    instances=[MapInstance(MapClass.DIVIDER, line(1.0))],
+                    config=config,
+                )
+            )
+    return directory
+
+
+def test_interval_default_is_the_baselines_global_selection(tmp_path: Path) -> None:
+    """MapTRv2 validates AV2 on sorted(all frames, by timestamp)[::4]; per scene differs."""
+    cache = write_scenes_cache(tmp_path / "cache")
+    by_time = sorted(SCENE_FRAMES, key=lambda sid: SCENE_FRAMES[sid][1])
+    assert sorted(load_gt(cache, interval=4)) == sorted(by_time[::4])
+    assert sorted(load_gt(cache, interval=4)) == ["log-a/0", "log-a/2000000000", "log-a/4000000000"]
+    per_scene = sorted(["log-a/0", "log-a/4000000000", "log-b/500000000", "log-b/4500000000"])
+    assert sorted(load_gt(cache, interval=4, interval_scope="scene")) == per_scene
+
+
+def _predict(sample_ids: list[str]) -> dict:
+    return {sid: (np.array([0]), np.array([0.9]), [line(1.0)[:, :2]]) for sid in sample_ids}
+
+
+def test_cli_ignores_predictions_outside_the_selection_with_a_note(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    cache = write_scenes_cache(tmp_path / "cache")
+    pred = tmp_path / "pred.parquet"
+    write_predictions(pred, _predict(list(SCENE_FRAMES)))  # every frame of the split
+    out = tmp_path / "r.json"
+    argv = ["--gt", str(cache), "--pred", str(pred), "--interval", "4", "--json", str(out)]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    assert (
+        "ignored the predictions of 8 frames outside the --interval 4 --interval-scope split"
+        in (captured.err)
+    )
+    assert "warning" not in captured.err
+    result = json.loads(out.read_text())
+    assert result["num_samples"] == 3 and result["ap"]["divider"]["0.5"] == 1.0
+    assert main([*argv, "--interval-scope", "scene"]) == 0
+    assert "ignored the predictions of 7 frames" in capsys.readouterr().err
+    assert json.loads(out.read_text())["num_samples"] == 4
+
+
+def test_cli_warns_with_the_count_of_gt_frames_without_predictions(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    cache = write_scenes_cache(tmp_path / "cache")
+    pred = tmp_path / "pred.parquet"
+    write_predictions(pred, _predict(["log-a/0", "log-b/500000000"]))
+    assert main(["--gt", str(cache), "--pred", str(pred)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: 9 of 11 GT frames have no predictions; their GT counts as missed" in err
+
+
+def test_cli_empty_gt_cache_or_zero_row_predictions_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    empty_cache = write_cache(tmp_path / "empty", {})
+    cache = write_cache(tmp_path / "cache", GT_FRAMES)
+    pred, no_rows = tmp_path / "pred.parquet", tmp_path / "none.parquet"
+    write_predictions(pred, predictions(0.0))
+    write_predictions(no_rows, {})
+    assert main(["--gt", str(empty_cache), "--pred", str(pred)]) == 2
+    err = capsys.readouterr().err
+    assert str(empty_cache) in err and "holds no frames" in err
+    assert main(["--gt", str(cache), "--pred", str(no_rows)]) == 2
+    err = capsys.readouterr().err
+    assert str(no_rows) in err and "no rows" in err

@@ -1,9 +1,12 @@
 """`evaluate_map`: Chamfer-distance AP of a predictions file against a GT cache.
 
     evaluate_map --gt CACHE_DIR --pred PRED.parquet [--thresholds 0.2,0.5,1.0,1.5]
-                 [--json OUT] [--workers N] [--interval K]
+                 [--json OUT] [--workers N] [--interval K] [--interval-scope split|scene]
 
 Prints a table (AP per class per threshold, mAP_1, mAP_2) and writes the JSON of DESIGN.md.
+Predictions for cache frames outside the --interval selection are ignored (one note); GT
+frames without predictions count as missed (one warning with their count); an empty GT cache,
+a predictions file without rows, or predictions for frames not in the cache exit 2.
 Exit codes: 0 done, 1 failed, 2 bad arguments or bad input.
 """
 
@@ -15,10 +18,12 @@ import sys
 import time
 from pathlib import Path
 
+from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import InputError
 from mapdata.eval import DEFAULT_THRESHOLDS, evaluate
-from mapdata.eval.gt import load_gt
+from mapdata.eval.gt import read_gt
 from mapdata.eval.predictions import read_predictions
+from mapdata.eval.selection import align_predictions
 
 
 def parse_thresholds(text: str) -> tuple[float, ...]:
@@ -52,7 +57,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--interval",
         type=int,
         default=1,
-        help="evaluate every k-th frame of each scene (the AV2 baseline uses 4); default 1",
+        help="evaluate every k-th frame (the AV2 baseline validates on 4); default 1",
+    )
+    parser.add_argument(
+        "--interval-scope",
+        choices=INTERVAL_SCOPES,
+        default="split",
+        help="split: every k-th frame of the whole split sorted by timestamp (MapTRv2's "
+        "protocol); scene: every k-th frame of each scene; default split",
     )
     return parser
 
@@ -67,11 +79,24 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     started = time.perf_counter()
     try:
-        gt = load_gt(args.gt, interval=args.interval)
-        pred = read_predictions(args.pred)
+        gt = read_gt(args.gt, interval=args.interval, interval_scope=args.interval_scope)
+        aligned = align_predictions(gt, read_predictions(args.pred), str(args.gt), str(args.pred))
+        selection = f"--interval {args.interval} --interval-scope {args.interval_scope}"
+        if aligned.ignored:
+            print(
+                f"evaluate_map: note: ignored the predictions of {aligned.ignored} frames "
+                f"outside the {selection} selection",
+                file=sys.stderr,
+            )
+        if aligned.missing:
+            print(
+                f"evaluate_map: warning: {aligned.missing} of {len(gt.frames)} GT frames "
+                "have no predictions; their GT counts as missed",
+                file=sys.stderr,
+            )
         result = evaluate(
-            gt,
-            pred,
+            gt.frames,
+            aligned.predictions,
             args.thresholds,
             workers=args.workers,
             progress=True,

@@ -6,6 +6,7 @@ the stored float32 vertices) through `mapdata.cache.reader.MapCache`, in the cac
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -19,14 +20,34 @@ from mapdata.eval.evaluator import GTFrame
 GT_COLUMNS = ("sample_id", "instance_class", "instance_polyline")
 
 
-def load_gt(cache_dir: str | Path, *, interval: int = 1) -> dict[str, GTFrame]:
-    """{sample_id: (classes int64 [N], N polylines [K, 2] float64)} of the cached samples.
+@dataclass(frozen=True)
+class GTSelection:
+    """The evaluated GT frames, and the ids of every frame of the cache (selected or not)."""
 
-    `interval` keeps every k-th frame of each scene (the AV2 baseline validates on every 4th).
-    The reader already refuses a cache with a repeated sample id.
+    frames: dict[str, GTFrame]
+    cache_ids: frozenset[str]
+
+
+def load_gt(
+    cache_dir: str | Path, *, interval: int = 1, interval_scope: str = "split"
+) -> dict[str, GTFrame]:
+    """{sample_id: (classes int64 [N], N polylines [K, 2] float64)} of the selected samples.
+
+    `interval` / `interval_scope` select frames as `MapCache` does: by default every k-th
+    frame of the whole split by timestamp (the AV2 baseline validates on every 4th).
     """
+    return read_gt(cache_dir, interval=interval, interval_scope=interval_scope).frames
+
+
+def read_gt(
+    cache_dir: str | Path, *, interval: int = 1, interval_scope: str = "split"
+) -> GTSelection:
+    """`load_gt`'s frames and the cache's frame ids. The reader already refuses a cache with
+    a repeated sample id."""
     path = str(cache_dir)
-    cache = MapCache(cache_dir, interval=interval, columns=list(GT_COLUMNS))
+    cache = MapCache(
+        cache_dir, interval=interval, interval_scope=interval_scope, columns=list(GT_COLUMNS)
+    )
     table = cache.read_columns(list(GT_COLUMNS))
     sample_ids = [str(s) for s in table["sample_id"].to_pylist()]
     class_start, class_id = list_column(table, "instance_class", pa.int64(), path, sample_ids)
@@ -42,4 +63,5 @@ def load_gt(cache_dir: str | Path, *, interval: int = 1) -> dict[str, GTFrame]:
         )
     classes = np.split(class_id, class_start[1:-1])
     polylines = lines.split_rows(2)
-    return {sid: (classes[row], polylines[row]) for row, sid in enumerate(sample_ids)}
+    frames = {sid: (classes[row], polylines[row]) for row, sid in enumerate(sample_ids)}
+    return GTSelection(frames, frozenset(cache.all_sample_ids))
