@@ -4,7 +4,7 @@ A nuScenes-val-sized job (6,019 frames, 9 GT per class per frame, 50 predictions
 of synthetic, nuScenes-like scenes (our own generator, below): dividers and boundaries as
 gently curved longitudinal lines, ped crossings as closed rectangles, predictions as noisy
 20-point copies of most GT (some with the wrong class, some duplicated) plus random lines.
-The reference (tests/test_eval_reference.py: python loops, shapely resampling, one CD per pair)
+The reference (tests/reference/eval.py: python loops, shapely resampling, one CD per pair)
 is too slow for every frame: it runs on a subset and its time is extrapolated per frame.
 
     PYTHONPATH=. python scripts/bench_eval.py [--frames 6019] [--reference-frames 50]
@@ -23,7 +23,7 @@ import numpy as np
 
 from mapdata.eval import evaluate
 from mapdata.eval.resample import resample_polylines
-from tests.test_eval_reference import reference_evaluate
+from tests.reference.eval import reference_evaluate
 
 X_MIN, X_MAX, Y_MIN, Y_MAX = -30.0, 30.0, -15.0, 15.0
 PER_CLASS = 9

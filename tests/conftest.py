@@ -17,6 +17,12 @@ settings.load_profile("ci" if os.environ.get("CI") else "dev")
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.fixture(scope="session")
+def repo_root() -> Path:
+    """The repository root: the PYTHONPATH of subprocesses, so they import this checkout."""
+    return REPO_ROOT
+
+
 def fixtures_root() -> Path:
     """../shared/fixtures beside the repository, or $MAPDATA_FIXTURES when set."""
     override = os.environ.get("MAPDATA_FIXTURES")

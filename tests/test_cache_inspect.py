@@ -14,8 +14,6 @@ from mapdata.cache.writer import CacheWriter
 from mapdata.cli.inspect_cmd import inspect_main
 from mapdata.types import Discard, GTConfig
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-
 
 @pytest.fixture
 def cache_dir(tmp_path: Path) -> Path:
@@ -61,8 +59,8 @@ def test_verify_counts_rows_against_the_manifest(
     assert "5 rows, the manifest says 3" in capsys.readouterr().err
 
 
-def test_cli_exit_codes_as_a_subprocess(cache_dir: Path, tmp_path: Path) -> None:
-    env = {**os.environ, "PYTHONPATH": str(REPO_ROOT)}
+def test_cli_exit_codes_as_a_subprocess(cache_dir: Path, tmp_path: Path, repo_root: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": str(repo_root)}
     command = [sys.executable, "-m", "mapdata.cli.inspect_cmd"]
     done = subprocess.run([*command, str(cache_dir), "--verify"], env=env, capture_output=True)
     assert done.returncode == 0, done.stderr

@@ -20,7 +20,6 @@ from mapdata.cache.writer import CacheWriter
 from mapdata.errors import InputError
 from mapdata.types import Discard, GTConfig
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 NUM_SAMPLES = 60
 
 # A converter-like writer: every 7th frame is discarded, the others written in shards of 5.
@@ -48,10 +47,10 @@ print(f"written={summary.written} discarded={sum(summary.discarded.values())}")
 """
 
 
-def _run_writer(out: Path, delay: float) -> subprocess.Popen[str]:
+def _run_writer(out: Path, delay: float, repo_root: Path) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, "-c", WRITER_SCRIPT, str(out), str(delay), str(NUM_SAMPLES)],
-        env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
+        env={**os.environ, "PYTHONPATH": str(repo_root)},
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -66,9 +65,11 @@ def _listed_shards(out: Path) -> int:
 
 
 @pytest.mark.slow
-def test_sigkill_mid_run_then_rerun_gives_every_sample_exactly_once(tmp_path: Path) -> None:
+def test_sigkill_mid_run_then_rerun_gives_every_sample_exactly_once(
+    tmp_path: Path, repo_root: Path
+) -> None:
     out = tmp_path / "cache"
-    writer = _run_writer(out, delay=0.02)
+    writer = _run_writer(out, delay=0.02, repo_root=repo_root)
     deadline = time.monotonic() + 60
     while _listed_shards(out) < 3 and time.monotonic() < deadline and writer.poll() is None:
         time.sleep(0.01)
@@ -79,7 +80,7 @@ def test_sigkill_mid_run_then_rerun_gives_every_sample_exactly_once(tmp_path: Pa
     partial = MapCache(out)
     assert 0 < len(partial) < NUM_SAMPLES
 
-    rerun = _run_writer(out, delay=0.0)
+    rerun = _run_writer(out, delay=0.0, repo_root=repo_root)
     stdout, stderr = rerun.communicate(timeout=120)
     assert rerun.returncode == 0, stderr
     expected = [

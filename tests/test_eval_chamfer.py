@@ -10,7 +10,7 @@ from hypothesis.extra.numpy import arrays
 
 from mapdata.eval import chamfer
 from mapdata.eval.resample import resample_polylines
-from tests.test_eval_reference import reference_chamfer, reference_resample
+from tests.reference.eval import reference_chamfer, reference_resample
 
 coordinate = st.floats(-40.0, 40.0, allow_nan=False, allow_infinity=False, width=64)
 

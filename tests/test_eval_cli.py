@@ -19,8 +19,6 @@ from mapdata.eval.predictions import write_predictions
 from mapdata.sample import make_sample
 from mapdata.types import GTConfig, MapClass, MapInstance
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-
 
 def line(y: float) -> np.ndarray:
     return np.array([[-10.0, y, 0.0], [0.0, y, 0.0], [10.0, y, 0.0]])
@@ -82,7 +80,7 @@ def test_load_gt_reads_classes_and_xy(tmp_path: Path) -> None:
     assert list(load_gt(tmp_path / "cache", interval=2)) == ["scene-1/100"]
 
 
-def test_cli_prints_table_and_writes_json(tmp_path: Path) -> None:
+def test_cli_prints_table_and_writes_json(tmp_path: Path, repo_root: Path) -> None:
     cache = write_cache(tmp_path / "cache", GT_FRAMES)
     pred = tmp_path / "pred.parquet"
     write_predictions(pred, predictions(shift=0.7))
@@ -99,7 +97,7 @@ def test_cli_prints_table_and_writes_json(tmp_path: Path) -> None:
             "--json",
             str(out),
         ],
-        env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
+        env={**os.environ, "PYTHONPATH": str(repo_root)},
         capture_output=True,
         text=True,
         check=False,

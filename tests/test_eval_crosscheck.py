@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mapdata.eval import evaluate
-from tests.test_eval_reference import reference_evaluate
+from tests.reference.eval import reference_evaluate
 
 grid = st.integers(-16, 16).map(lambda v: v * 0.5)
 jitter = st.floats(-1.5, 1.5, allow_nan=False, width=64)

@@ -10,7 +10,7 @@ import pytest
 from mapdata.errors import InputError
 from mapdata.eval import evaluate
 from mapdata.eval.ap import average_precision
-from tests.test_eval_reference import reference_evaluate
+from tests.reference.eval import reference_evaluate
 
 DIVIDER, PED, BOUNDARY = 0, 1, 2
 KEYS = ("0.2", "0.5", "1.0", "1.5")
