@@ -74,6 +74,18 @@ def test_targets_shapes_order_and_padding() -> None:
     np.testing.assert_allclose(crossing[0, 0], [2.0, 20.0], atol=1e-5)  # (-y, x) of (20, -2)
 
 
+def test_ordering_is_a_read_time_argument() -> None:
+    """`ordering` is chosen by the reader, not stored in the config (issue 14, item 2)."""
+    sample = _sample("nuscenes", [BOUNDARY, CROSSING, DIVIDER])
+    default = maptr_targets(sample, CONFIG)
+    full = maptr_targets(sample, CONFIG, ordering="full")
+    assert full.orderings.shape == (3, 38, 20, 2)
+    # The divider's forward and reversed orderings are the same in both modes.
+    np.testing.assert_array_equal(full.orderings[0, :2], default.orderings[0, :2])
+    with pytest.raises(ValueError, match="ordering"):
+        maptr_targets(sample, CONFIG, ordering="v4")
+
+
 def test_mask_hand_example_nuscenes() -> None:
     layout = maptr_layout("nuscenes", CONFIG)
     mask = maptr_mask([np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]])], layout)
