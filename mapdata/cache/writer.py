@@ -225,13 +225,16 @@ class CacheWriter:
         if not self._buffer:
             return
         path = self.out_dir / shard_file_name(self._manifest.next_shard_index())
-        listed: Manifest | None = None
         try:
             info = write_shard(path, self._buffer, self.config, row_group_size=self.row_group_size)
-            listed = dataclasses.replace(self._manifest, shards=[*self._manifest.shards, info])
+        except BaseException:
+            self._remove_unlisted_shard(path)
+            raise
+        listed = dataclasses.replace(self._manifest, shards=[*self._manifest.shards, info])
+        try:
             listed.save(self._manifest_path)
         except BaseException:
-            if listed is not None and self._listed_on_disk(path.name):
+            if self._listed_on_disk(path.name):
                 self._commit(listed)
             else:
                 self._remove_unlisted_shard(path)
