@@ -17,8 +17,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from mapdata.cli import evaluate_map, prepare_av2, prepare_nuscenes, show, train_mapgr
-from mapdata.converters.synthetic.av2 import SyntheticAv2Log, write_av2_split
-from mapdata.converters.synthetic.nuscenes import write_nuscenes
+from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_split
+from mapdata.synthetic.nuscenes import write_nuscenes
 
 NUSCENES_VERSION = "v1.0-mini"
 

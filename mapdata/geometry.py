@@ -1,7 +1,8 @@
-"""Frames, patches, clipping and ring outlines: the geometric steps shared by every converter.
+"""Frames, patches, clipping and ring outlines of one frame: the core's per-frame geometry.
 
-All heavy lifting is done with shapely 2's vectorized functions; Python loops only run over
-the few polygons of a union result.
+Used by the nuScenes converter, the viewer and the tests; the AV2 converter batches the same
+rules over all frames of a log with `mapdata.geometry_batch`. Python loops only run over the
+few polygons of a union result.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import numpy as np
 import shapely
 from shapely.geometry.base import BaseGeometry
 
-Roi = tuple[float, float, float, float]
+from mapdata.geometry_batch import Roi, cut_merge_explode
 
 
 def yaw_from_rotation(rotation: np.ndarray) -> float:
@@ -71,13 +72,6 @@ class Frame:
     def to_frame(self, geoms: BaseGeometry | np.ndarray) -> BaseGeometry | np.ndarray:
         """Vectorized: move shapely geometries (2D) from global into this frame."""
         return shapely.transform(geoms, self.to_frame_xy)
-
-
-def transform_points_se3(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
-    """Apply a 4×4 rigid transform to [K, 3] points."""
-    pts = np.asarray(points, dtype=np.float64)
-    mat = np.asarray(matrix, dtype=np.float64)
-    return pts @ mat[:3, :3].T + mat[:3, 3]
 
 
 def roi_box(roi: Roi, margin: float = 0.0) -> shapely.Polygon:
@@ -148,8 +142,5 @@ def clip_and_merge(lines: Sequence[BaseGeometry], box: shapely.Polygon) -> list[
     """Intersect lines with a box, line-merge each multi-part result, explode into parts."""
     if not lines:
         return []
-    clipped = shapely.intersection(np.asarray(lines, dtype=object), box)
-    merged = [
-        shapely.line_merge(g) if isinstance(g, shapely.MultiLineString) else g for g in clipped
-    ]
-    return line_parts(merged)
+    parts, _ = cut_merge_explode(np.asarray(lines, dtype=object), box)
+    return [shapely.get_coordinates(part, include_z=part.has_z) for part in parts]

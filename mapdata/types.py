@@ -9,7 +9,7 @@ import hashlib
 import json
 import math
 from dataclasses import asdict, dataclass, field, fields
-from enum import IntEnum
+from enum import IntEnum, StrEnum
 from typing import Any
 
 import numpy as np
@@ -186,9 +186,21 @@ class MapSample:
         return len(self.instance_class)
 
 
+class DiscardReason(StrEnum):
+    """Why a frame is not a sample, for every dataset; the manifest counts discards by value.
+
+    A frame with no map element is not a discard: it is a sample with zero instances
+    (docs/core.md, "Converter policy").
+    """
+
+    POSE_GAP = "pose_gap"  # no ego pose near the frame's time
+    MISSING_CAMERA = "missing_camera"  # a required camera image is absent or off-time
+    MISSING_LIDAR = "missing_lidar"  # the frame's lidar sweep is absent
+
+
 @dataclass(frozen=True)
 class Discard:
     """A frame a converter could not turn into a sample; counted by reason in the manifest."""
 
     sample_id: str
-    reason: str
+    reason: DiscardReason

@@ -9,7 +9,7 @@ load on a shared machine disturbs it less than wall time; wall time is printed b
 - `fast GT`: index each log's map, then all its frames' instances (`log_instances`);
 - `fast sample`: the same plus the core's `make_sample` (resample + rasterize), i.e. a whole
   `convert_log` minus file reading;
-- `reference`: `tests/av2_reference.py` on every `--reference-stride`-th frame (it is slow).
+- `reference`: `tests/reference/av2.py` on every `--reference-stride`-th frame (it is slow).
 The speed-up is fast GT over reference, frames/s against frames/s, the median of the rounds'
 ratios (each round times both paths back to back).
 """
@@ -31,16 +31,15 @@ from pathlib import Path
 import numpy as np
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO_ROOT / "tests"))
+sys.path.insert(0, str(REPO_ROOT))
 
-from av2_reference import reference_instances  # noqa: E402
-
-from mapdata.converters.av2_frames import pose_frames, read_poses  # noqa: E402
-from mapdata.converters.av2_gt import log_instances  # noqa: E402
-from mapdata.converters.av2_index import LogIndex  # noqa: E402
-from mapdata.converters.av2_map import LogMap, load_log_map  # noqa: E402
+from mapdata.converters.av2.frames import pose_frames, read_poses  # noqa: E402
+from mapdata.converters.av2.gt import log_instances  # noqa: E402
+from mapdata.converters.av2.index import LogIndex  # noqa: E402
+from mapdata.converters.av2.log_map import LogMap, load_log_map  # noqa: E402
 from mapdata.sample import make_sample  # noqa: E402
 from mapdata.types import GTConfig  # noqa: E402
+from tests.reference.av2 import reference_instances  # noqa: E402
 
 Log = tuple[LogMap, list[np.ndarray]]
 

@@ -30,9 +30,9 @@ import torch
 from torch.utils.data import DataLoader
 
 from mapdata.cache.reader import MapCache
-from mapdata.cache.synthetic import jittered_samples, synthetic_samples
 from mapdata.cache.torch import MapDataset, collate_samples
 from mapdata.cache.writer import DEFAULT_ROW_GROUP_SIZE, CacheWriter
+from mapdata.synthetic.cache_samples import jittered_samples, synthetic_samples
 from mapdata.types import GTConfig, MapSample
 
 

@@ -2,9 +2,9 @@
 
 Writes a synthetic nuScenes dataset (one city-sized map, `--scale 9`: > 5,000 divider lines,
 > 3,000 polygons) unless `--root` names one, then in one process and one run times
-  * indexed: `convert_scene_chunk` (devkit records, GT via the STRtree index, fixed-number
-    sampling and masks: the whole per-sample path of `prepare_nuscenes`), and
-  * reference: the literal per-record loops of tests/nuscenes_reference.py plus the same
+  * indexed: `NuScenesConverter.convert_task` (devkit records, GT via the STRtree index,
+    fixed-number sampling and masks: the whole per-sample path of `prepare_nuscenes`), and
+  * reference: the literal per-record loops of tests/reference/nuscenes.py plus the same
     `make_sample`, on a subset of the same samples,
 and prints samples/s per worker (median over repeats, CPU time of this process, and wall
 time) and the ratio. Run: `PYTHONPATH=. python scripts/bench_nuscenes.py`.
@@ -22,14 +22,11 @@ from pathlib import Path
 
 from nuscenes.map_expansion.map_api import NuScenesMap
 
-from mapdata.converters.nuscenes import (
-    convert_scene_chunk,
-    iter_tasks,
-    load_devkit,
-    load_map_index,
-)
-from mapdata.converters.synthetic.nuscenes import write_nuscenes
+from mapdata.converters.nuscenes import NuScenesConverter
+from mapdata.converters.nuscenes.maps import load_map_index
+from mapdata.converters.nuscenes.tables import load_devkit
 from mapdata.sample import make_sample
+from mapdata.synthetic.nuscenes import write_nuscenes
 from mapdata.types import GTConfig, MapClass, MapInstance, MapSample
 
 VERSION = "v1.0-mini"
@@ -57,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--origin", choices=["lidar", "ego"], default="lidar")
     args = parser.parse_args(argv)
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    from tests.nuscenes_reference import reference_instances
+    from tests.reference.nuscenes import reference_instances
 
     with tempfile.TemporaryDirectory() as scratch:
         root = args.root or Path(scratch)
@@ -82,9 +79,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"{counts['lane']} lanes), {info.num_samples} samples"
             )
         config = GTConfig(origin=args.origin)
-        tasks = iter_tasks(root, VERSION, "mini_train", config) + iter_tasks(
-            root, VERSION, "mini_val", config
-        )
+        converters = [
+            NuScenesConverter(root, VERSION, s, config) for s in ("mini_train", "mini_val")
+        ]
+        jobs = [(c, task) for c in converters for task in c.list_tasks().tasks]
         start = time.perf_counter()
         load_devkit(str(root), VERSION)
         print(f"devkit tables loaded in {time.perf_counter() - start:.1f} s")
@@ -93,13 +91,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"map index built in {time.perf_counter() - start:.1f} s (once per worker)")
 
         def indexed() -> int:
-            return sum(len(convert_scene_chunk(task, frozenset())) for task in tasks)
+            return sum(len(c.convert_task(task, frozenset())) for c, task in jobs)
 
         cpu, wall, count = _timed(indexed, args.repeats)
         print(f"indexed:   {cpu:8.1f} samples/s CPU, {wall:8.1f} wall ({count} samples/run)")
 
         samples = [
-            r for r in convert_scene_chunk(tasks[0], frozenset()) if isinstance(r, MapSample)
+            r for r in jobs[0][0].convert_task(jobs[0][1], frozenset()) if isinstance(r, MapSample)
         ]
         step = max(1, len(samples) // args.reference_samples)
         subset = samples[::step][: args.reference_samples]

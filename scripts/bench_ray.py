@@ -111,8 +111,10 @@ def av2_workload(root: Path, hz: float) -> Workload:
         raise SystemExit(
             f"--av2 needs the AV2 converter (mapdata.converters.av2): {error}"
         ) from None
-    logs = av2.iter_tasks(root, "val", config=CONFIG, frames="poses", hz=hz)
-    return Workload(logs, av2.convert_log, av2.DATASET, "val")
+    converter = av2.Av2Converter(root, "val", CONFIG, frames="poses", hz=hz)
+    return Workload(
+        list(converter.list_tasks().tasks), converter.convert_task, converter.name, "val"
+    )
 
 
 def timed_run(work: Workload, executor: str, workers: int) -> tuple[float, int]:

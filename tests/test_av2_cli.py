@@ -12,11 +12,11 @@ import pytest
 
 from mapdata.cache.reader import MapCache
 from mapdata.cli.prepare_av2 import main
-from mapdata.converters.av2 import FAILED_LOGS, convert_log, iter_tasks
-from mapdata.converters.synthetic.av2 import SyntheticAv2Log, write_av2_log
+from mapdata.converters.av2 import Av2Converter
+from mapdata.converters.av2.logs import FAILED_LOGS
+from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_log
 from mapdata.types import GTConfig, MapSample
-
-REPO_ROOT = Path(__file__).resolve().parent.parent
+from tests.conftest import REPO_ROOT
 
 
 def prepare(*args: str | Path) -> subprocess.CompletedProcess[str]:
@@ -57,8 +57,9 @@ def test_a_bad_log_fails_alone_and_the_rest_is_cached(dataset: Path, tmp_path: P
     ids = [cache[i].sample_id for i in range(len(cache))]
     assert sorted({i.split("/")[0] for i in ids}) == ["log-gaps", "log-good"]
     # What the cache holds is exactly what the converter builds.
-    (task,) = [t for t in iter_tasks(dataset, "val", config=GTConfig()) if t.scene_id == "log-good"]
-    expected = [s for s in convert_log(task, frozenset()) if isinstance(s, MapSample)]
+    converter = Av2Converter(dataset, "val", GTConfig())
+    (task,) = [t for t in converter.list_tasks().tasks if t.scene_id == "log-good"]
+    expected = [s for s in converter.convert_task(task, frozenset()) if isinstance(s, MapSample)]
     for sample in expected:
         cached = cache.get(sample.sample_id)
         assert np.array_equal(cached.instance_points, sample.instance_points)
@@ -101,3 +102,24 @@ def test_bad_arguments_exit_2(
     assert run_main("--root", dataset, "--split", "val", "--out", out, "--resolution", "0.7") == 2
     assert "resolution" in capsys.readouterr().err
     assert not out.exists()  # nothing written on bad arguments
+
+
+def test_bad_hz_and_mismatched_split_exit_2(
+    dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "cache"
+    poses = ("--frames", "poses", "--workers", "1")
+    assert run_main("--root", dataset, "--split", "val", "--out", out, *poses, "--hz", "inf") == 2
+    assert "--hz" in capsys.readouterr().err
+    assert run_main("--root", dataset / "val", "--split", "train", "--out", out, *poses) == 2
+    assert "not 'train'" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_an_empty_log_folder_is_reported_by_name(
+    dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (dataset / "val" / "log-empty").mkdir()
+    out = tmp_path / "cache"
+    run_main("--root", dataset, "--split", "val", "--out", out, "--workers", "1")
+    assert "skipped 1 folders that hold no log (log-empty)" in capsys.readouterr().out

@@ -5,19 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
-from av2_reference import _reference_paths
-from av2_reference import long_axis as reference_long_axis
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mapdata.converters.av2_crossings import long_axis
-from mapdata.converters.av2_dividers import (
+from mapdata.converters.av2.crossings import long_axis
+from mapdata.converters.av2.dividers import (
     BoundaryEntry,
     SegmentLinks,
     chain_boundaries,
     divider_entries,
     divider_paths,
 )
+from tests.reference.av2 import _reference_paths
+from tests.reference.av2 import long_axis as reference_long_axis
 
 
 def line(*xy: tuple[float, float]) -> np.ndarray:

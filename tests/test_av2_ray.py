@@ -14,7 +14,7 @@ os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # loopback-only
 pytest.importorskip("ray", reason="ray is not installed (pip install 'mapdata[ray]')")
 
 from mapdata.cache.reader import MapCache
-from mapdata.converters.synthetic.av2 import SyntheticAv2Log, write_av2_log
+from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_log
 
 pytestmark = [pytest.mark.ray, pytest.mark.slow]
 REPO_ROOT = Path(__file__).resolve().parent.parent

@@ -14,16 +14,17 @@ import cv2
 import numpy as np
 import pytest
 import shapely
-from av2_reference import reference_instances
 from scipy.spatial import cKDTree
 
-from mapdata.converters.av2 import convert_log, iter_tasks
-from mapdata.converters.av2_frames import read_poses
-from mapdata.converters.av2_gt import _patches, ego_from_city, frame_instances, log_instances
-from mapdata.converters.av2_index import LogIndex
-from mapdata.converters.av2_map import load_log_map
-from mapdata.geometry import Frame, polygon_outlines, roi_box, transform_points_se3
+from mapdata.converters.av2 import Av2Converter
+from mapdata.converters.av2.frames import read_poses
+from mapdata.converters.av2.gt import _patches, ego_from_city, log_instances
+from mapdata.converters.av2.index import LogIndex
+from mapdata.converters.av2.log_map import load_log_map
+from mapdata.geometry import Frame, polygon_outlines, roi_box
+from mapdata.geometry_batch import transform_points_se3
 from mapdata.types import GTConfig, MapClass, MapSample
+from tests.reference.av2 import reference_instances
 
 pytestmark = pytest.mark.fixtures
 CONFIG = GTConfig()
@@ -38,9 +39,10 @@ COLOURS = {
 
 @pytest.fixture(scope="module")
 def converted(av2_sensor_val: Path) -> dict[str, list[MapSample]]:
-    tasks = iter_tasks(av2_sensor_val, "val", config=CONFIG, frames="poses", hz=10.0)
+    converter = Av2Converter(av2_sensor_val, "val", CONFIG, frames="poses", hz=10.0)
+    tasks = converter.list_tasks().tasks
     assert len(tasks) == 4
-    return {task.scene_id: convert_log(task, frozenset()) for task in tasks}
+    return {task.scene_id: converter.convert_task(task, frozenset()) for task in tasks}
 
 
 def test_every_frame_gets_gt(av2_sensor_val: Path, converted: dict[str, list]) -> None:
@@ -185,7 +187,7 @@ def test_batched_frames_equal_single_frames_and_the_core_outlines(av2_sensor_val
     batched = log_instances(index, frames, CONFIG)
     inner = roi_box(CONFIG.roi, -INNER)
     for pose, together in zip(frames, batched, strict=True):
-        alone = frame_instances(LogIndex(log_map), pose, CONFIG)
+        alone = log_instances(LogIndex(log_map), pose[None], CONFIG)[0]
         assert [i.class_id for i in alone] == [i.class_id for i in together]
         for a, b in zip(alone, together, strict=True):
             assert np.array_equal(a.polyline, b.polyline) and a.closed == b.closed

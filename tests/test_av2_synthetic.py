@@ -12,20 +12,22 @@ import pyarrow as pa
 import pyarrow.feather as feather
 import pytest
 import shapely
-from av2_reference import reference_instances
 
-from mapdata.converters.av2 import FAILED_LOGS, convert_log, iter_tasks, list_logs
-from mapdata.converters.av2_frames import (
+from mapdata.converters.av2 import Av2Converter
+from mapdata.converters.av2.frames import (
     CAMERA_TOLERANCE_NS,
     RING_CAMERAS,
     read_poses,
     sensor_timestamps,
 )
-from mapdata.converters.av2_map import find_map_archive, load_log_map
-from mapdata.converters.synthetic.av2 import SyntheticAv2Log, write_av2_log
+from mapdata.converters.av2.log_map import find_map_archive, load_log_map
+from mapdata.converters.av2.logs import FAILED_LOGS, list_logs
 from mapdata.errors import InputError
-from mapdata.geometry import roi_box, transform_points_se3
+from mapdata.geometry import roi_box
+from mapdata.geometry_batch import transform_points_se3
+from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_log
 from mapdata.types import Discard, GTConfig, MapClass, MapSample
+from tests.reference.av2 import reference_instances
 
 CONFIG = GTConfig()
 
@@ -39,11 +41,11 @@ def tree_digest(folder: Path) -> dict[str, str]:
 
 
 def convert(log_dir: Path, frames: str = "sensor", **kwargs: object) -> list:
-    tasks = iter_tasks(
-        log_dir.parent.parent, log_dir.parent.name, config=CONFIG, frames=frames, **kwargs
+    converter = Av2Converter(
+        log_dir.parent.parent, log_dir.parent.name, CONFIG, frames=frames, **kwargs
     )
-    (task,) = [t for t in tasks if t.scene_id == log_dir.name]
-    return convert_log(task, frozenset())
+    (task,) = [t for t in converter.list_tasks().tasks if t.scene_id == log_dir.name]
+    return converter.convert_task(task, frozenset())
 
 
 @pytest.fixture
@@ -145,8 +147,9 @@ def test_conversion_is_deterministic_and_respects_skip_ids(split_dir: Path) -> N
         assert a.sample_id == b.sample_id
         assert np.array_equal(a.instance_points, b.instance_points)
         assert np.array_equal(a.mask, b.mask)
-    (task,) = iter_tasks(split_dir.parent, "val", config=CONFIG)
-    skipped = convert_log(task, frozenset({first[0].sample_id, first[2].sample_id}))
+    converter = Av2Converter(split_dir.parent, "val", CONFIG)
+    (task,) = converter.list_tasks().tasks
+    skipped = converter.convert_task(task, frozenset({first[0].sample_id, first[2].sample_id}))
     assert [s.sample_id for s in skipped] == [first[i].sample_id for i in (1, 3, 4)]
 
 
@@ -157,7 +160,7 @@ def test_root_may_be_the_dataset_root_or_the_split_folder(split_dir: Path) -> No
     from_split = list_logs(split_dir, "val")
     assert [p.name for p in from_root.log_dirs] == [p.name for p in from_split.log_dirs]
     assert [p.name for p in from_root.log_dirs] == ["log-g"]
-    assert from_root.excluded == [FAILED_LOGS[0]]
+    assert from_root.excluded == (FAILED_LOGS[0],)
     assert from_split.dataset_root == split_dir.parent
     everything = list_logs(split_dir, "val", include_failed_logs=True)
     assert sorted(p.name for p in everything.log_dirs) == sorted(["log-g", FAILED_LOGS[0]])
@@ -239,3 +242,55 @@ def test_nan_pose(good_log: Path) -> None:
     table = table.set_column(table.column_names.index("tx_m"), "tx_m", pa.array(tx))
     feather.write_feather(table, path)
     expect_input_error(good_log, "row 5", "non-finite")
+
+
+def test_zero_quaternion_pose_names_the_file_and_row(good_log: Path) -> None:
+    path = good_log / "city_SE3_egovehicle.feather"
+    table = feather.read_table(path)
+    for column in ("qw", "qx", "qy", "qz"):
+        values = table[column].to_numpy().copy()
+        values[3] = 0.0
+        table = table.set_column(table.column_names.index(column), column, pa.array(values))
+    feather.write_feather(table, path)
+    expect_input_error(good_log, "city_SE3_egovehicle.feather", "row 3", "zero quaternion")
+
+
+def test_float_timestamps_are_refused_not_cast(good_log: Path) -> None:
+    path = good_log / "city_SE3_egovehicle.feather"
+    table = feather.read_table(path)
+    stamps = table["timestamp_ns"].to_numpy().astype(np.float64)
+    index = table.column_names.index("timestamp_ns")
+    feather.write_feather(table.set_column(index, "timestamp_ns", pa.array(stamps)), path)
+    expect_input_error(good_log, "city_SE3_egovehicle.feather", "timestamp_ns", "integer")
+
+
+def test_an_invalid_polygon_is_counted_and_named(
+    good_log: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    archive = find_map_archive(good_log)
+    data = json.loads(archive.read_text())
+    area = next(iter(data["drivable_areas"].values()))
+    points = area["area_boundary"]
+    # A bow tie: swap two vertices of the ring, so its edges cross.
+    points[1], points[2] = points[2], points[1]
+    archive.write_text(json.dumps(data))
+    with caplog.at_level("WARNING"):
+        samples = convert(good_log, frames="poses")
+    assert samples and all(isinstance(s, MapSample) for s in samples)
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert any(f"drivable_area {area['id']}" in w and "invalid" in w for w in warnings)
+
+
+def test_folders_that_hold_no_log_are_named(split_dir: Path) -> None:
+    write_av2_log(split_dir, SyntheticAv2Log("log-g", seed=7, num_sweeps=2))
+    (split_dir / "empty-log").mkdir()
+    listing = list_logs(split_dir.parent, "val")
+    assert [p.name for p in listing.log_dirs] == ["log-g"]
+    assert listing.not_logs == ("empty-log",)
+    assert listing.notes() == ("skipped 1 folders that hold no log (empty-log)",)
+
+
+def test_a_split_folder_given_as_root_must_match_the_split(split_dir: Path) -> None:
+    write_av2_log(split_dir, SyntheticAv2Log("log-g", seed=7, num_sweeps=2))
+    with pytest.raises(InputError, match="this split folder is 'val', not 'train'"):
+        list_logs(split_dir, "train")

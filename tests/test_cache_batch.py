@@ -20,11 +20,11 @@ from torch.utils.data import DataLoader
 from mapdata.cache.batch import SampleBatch, table_to_batch
 from mapdata.cache.reader import MapCache
 from mapdata.cache.schema import samples_to_table
-from mapdata.cache.synthetic import synthetic_samples
 from mapdata.cache.torch import MapDataset, collate_batch, collate_samples
 from mapdata.cache.writer import CacheWriter
 from mapdata.errors import InputError
 from mapdata.mapgr.train import batch_to_device
+from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.types import GTConfig
 
 CONFIG = GTConfig()

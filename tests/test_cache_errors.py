@@ -10,10 +10,10 @@ import pytest
 
 from mapdata.cache.reader import MapCache
 from mapdata.cache.schema import FORMAT_VERSION
-from mapdata.cache.synthetic import synthetic_samples
 from mapdata.cache.verify import verify_cache
 from mapdata.cache.writer import CacheWriter
 from mapdata.errors import InputError
+from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.types import GTConfig
 
 

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from mapdata.cache.synthetic import synthetic_samples
 from mapdata.cache.writer import CacheWriter
 from mapdata.cli.inspect_cmd import inspect_main
+from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.types import Discard, GTConfig
 
 REPO_ROOT = Path(__file__).resolve().parent.parent

@@ -11,8 +11,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from mapdata.cache.reader import MapCache
-from mapdata.cache.synthetic import synthetic_samples
 from mapdata.cache.writer import CacheWriter
+from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.types import GTConfig
 
 

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from mapdata.cache.reader import MapCache
-from mapdata.cache.synthetic import synthetic_samples
 from mapdata.cache.verify import verify_cache
 from mapdata.cache.writer import CacheWriter
 from mapdata.errors import InputError
+from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.types import Discard, GTConfig
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -26,7 +26,7 @@ NUM_SAMPLES = 60
 # A converter-like writer: every 7th frame is discarded, the others written in shards of 5.
 WRITER_SCRIPT = """
 import sys, time
-from mapdata.cache.synthetic import synthetic_samples
+from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.cache.writer import CacheWriter
 from mapdata.types import Discard, GTConfig
 

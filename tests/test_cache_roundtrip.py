@@ -15,9 +15,9 @@ from hypothesis import strategies as st
 
 from mapdata.cache.reader import MapCache
 from mapdata.cache.schema import samples_to_table, table_to_samples
-from mapdata.cache.synthetic import synthetic_samples
 from mapdata.cache.writer import CacheWriter, write_shard
 from mapdata.errors import InputError
+from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.types import CameraRecord, GTConfig, MapSample
 
 CONFIG = GTConfig(roi=(-3.0, -1.5, 3.0, 1.5), num_points=4, resolution=0.3)

@@ -93,7 +93,7 @@ def test_av2_fixture_conversion_is_pinned(av2_sensor_val: Path, tmp_path: Path) 
 
 @pytest.mark.slow  # writes and converts a synthetic nuScenes dataset (~2 s)
 def test_synthetic_nuscenes_conversion_is_pinned(tmp_path: Path) -> None:
-    from mapdata.converters.synthetic.nuscenes import write_nuscenes
+    from mapdata.synthetic.nuscenes import write_nuscenes
 
     root = tmp_path / "nus"
     write_nuscenes(root, num_scenes=6, samples_per_scene=8, seed=21, mask_resolution=None)
@@ -105,7 +105,7 @@ def test_synthetic_nuscenes_conversion_is_pinned(tmp_path: Path) -> None:
 
 
 def test_synthetic_av2_sensor_conversion_is_pinned(tmp_path: Path) -> None:
-    from mapdata.converters.synthetic.av2 import SyntheticAv2Log, write_av2_split
+    from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_split
 
     specs = [SyntheticAv2Log(f"log-{seed}", seed=seed, num_sweeps=6) for seed in (5, 6)]
     write_av2_split(tmp_path / "av2", "val", specs)

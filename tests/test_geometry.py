@@ -14,9 +14,9 @@ from mapdata.geometry import (
     line_parts,
     polygon_outlines,
     roi_box,
-    transform_points_se3,
     yaw_from_rotation,
 )
+from mapdata.geometry_batch import transform_points_se3
 
 ROI = (-30.0, -15.0, 30.0, 15.0)
 

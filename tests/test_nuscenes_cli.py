@@ -13,9 +13,8 @@ import pytest
 
 from mapdata.cache.reader import MapCache
 from mapdata.cli.prepare_nuscenes import main
-from mapdata.converters.synthetic.nuscenes import write_nuscenes
-
-REPO_ROOT = Path(__file__).resolve().parent.parent
+from mapdata.synthetic.nuscenes import write_nuscenes
+from tests.conftest import REPO_ROOT
 
 
 @pytest.fixture(scope="module")
@@ -75,9 +74,8 @@ def test_same_input_same_shards(dataroot: Path, tmp_path: Path) -> None:
 
 def test_bad_arguments_and_input_exit_2(dataroot: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "cache"
-    with pytest.raises(SystemExit) as exit_info:
-        main(_args(dataroot, out, "--resolution", "0.7"))
-    assert exit_info.value.code == 2
+    assert main(_args(dataroot, out, "--resolution", "0.7")) == 2
+    assert "resolution" in capsys.readouterr().err
     bad_version = _args(dataroot, out)
     bad_version[3] = "v1.0-trainval"
     assert main(bad_version) == 2
@@ -108,3 +106,65 @@ def test_module_entry_point_with_two_workers_and_a_missing_map(tmp_path: Path) -
     assert "boston-seaport.json" in output and "missing map-expansion JSON" in output
     assert "wrote 3 samples" in done.stdout and "failed 1/2 tasks" in done.stdout
     assert len(MapCache(tmp_path / "cache")) == 3
+
+
+@pytest.fixture
+def small_root(tmp_path: Path) -> Path:
+    root = tmp_path / "nus"
+    write_nuscenes(root, num_scenes=2, samples_per_scene=2, seed=4, mask_resolution=None)
+    return root
+
+
+def _edit_table(root: Path, table: str, edit) -> None:
+    path = root / "v1.0-mini" / f"{table}.json"
+    records = json.loads(path.read_text())
+    edit(records)
+    path.write_text(json.dumps(records))  # Python writes NaN / Infinity, as a broken export would
+
+
+def _assert_bad_input(root: Path, tmp_path: Path, capsys, *fragments: str) -> None:
+    assert main(_args(root, tmp_path / "cache")) == 2
+    captured = capsys.readouterr()
+    text = captured.out + captured.err
+    assert "Traceback" not in text
+    for fragment in fragments:
+        assert fragment in text
+
+
+def test_a_table_that_is_not_a_list_is_named(small_root: Path, tmp_path: Path, capsys) -> None:
+    (small_root / "v1.0-mini" / "sensor.json").write_text("{}")
+    _assert_bad_input(small_root, tmp_path, capsys, "sensor.json", "JSON list")
+
+
+def test_a_broken_sample_table_is_named(small_root: Path, tmp_path: Path, capsys) -> None:
+    path = small_root / "v1.0-mini" / "sample.json"
+    path.write_text(path.read_text()[:-20])
+    _assert_bad_input(small_root, tmp_path, capsys, "sample.json", "not valid JSON")
+
+
+@pytest.mark.parametrize("table", ["ego_pose", "calibrated_sensor"])
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_a_non_finite_translation_names_the_record(
+    small_root: Path, tmp_path: Path, capsys, table: str, value: float
+) -> None:
+    tokens: list[str] = []
+
+    def poison(records: list[dict]) -> None:
+        for record in records:
+            record["translation"][1] = value
+            tokens.append(record["token"])
+
+    _edit_table(small_root, table, poison)
+    assert main(_args(small_root, tmp_path / "cache")) == 2
+    captured = capsys.readouterr()
+    assert f"{table}.json" in captured.err and "invalid pose" in captured.err
+    assert any(token in captured.err for token in tokens)
+
+
+def test_a_nan_map_node_names_the_node(small_root: Path, tmp_path: Path, capsys) -> None:
+    for path in sorted((small_root / "maps" / "expansion").glob("*.json")):
+        document = json.loads(path.read_text())
+        document["node"][0]["x"] = float("nan")
+        path.write_text(json.dumps(document))
+    node = document["node"][0]["token"]
+    _assert_bad_input(small_root, tmp_path, capsys, f"node {node}", "non-finite")

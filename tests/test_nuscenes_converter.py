@@ -13,23 +13,32 @@ import shapely
 from nuscenes.map_expansion.map_api import NuScenesMap
 
 from mapdata.convert import run_conversion
-from mapdata.converters import nuscenes as converter
-from mapdata.converters.nuscenes import (
-    CAMERAS,
-    EMPTY_PATCH,
-    convert_scene_chunk,
-    iter_tasks,
-    load_devkit,
-)
-from mapdata.converters.nuscenes_map_index import MapIndex
-from mapdata.converters.synthetic.nuscenes import write_nuscenes
-from mapdata.converters.synthetic.nuscenes_map import TokenSource, build_map_json
-from mapdata.converters.synthetic.nuscenes_roads import RoadNetwork
+from mapdata.converters.nuscenes import NuScenesConverter, NuScenesTask
+from mapdata.converters.nuscenes.map_index import MapIndex
+from mapdata.converters.nuscenes.maps import load_map_index
+from mapdata.converters.nuscenes.scene import CAMERAS
+from mapdata.converters.nuscenes.tables import load_devkit
 from mapdata.errors import InputError
 from mapdata.geometry import Frame
+from mapdata.synthetic.nuscenes import write_nuscenes
+from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
+from mapdata.synthetic.nuscenes_roads import RoadNetwork
 from mapdata.types import Discard, GTConfig, MapClass, MapSample
 
 ROI = (-30.0, -15.0, 30.0, 15.0)
+
+
+def iter_tasks(
+    root: Path, version: str, split: str, config: GTConfig
+) -> list[tuple[NuScenesConverter, NuScenesTask]]:
+    """(converter, task) per scene of the split, in task order."""
+    converter = NuScenesConverter(root, version, split, config)
+    return [(converter, task) for task in converter.list_tasks().tasks]
+
+
+def convert(job: tuple[NuScenesConverter, NuScenesTask], skip: frozenset[str]) -> list:
+    converter, task = job
+    return converter.convert_task(task, skip)
 
 
 def _pose(x: float, y: float, yaw: float) -> np.ndarray:
@@ -117,9 +126,9 @@ def test_tasks_follow_the_official_splits(dataset: Path) -> None:
     config = GTConfig(origin="lidar")
     train = iter_tasks(dataset, "v1.0-mini", "mini_train", config)
     val = iter_tasks(dataset, "v1.0-mini", "mini_val", config)
-    assert {t.scene_name for t in train} == {"scene-0061", "scene-0553"}
-    assert {t.scene_name for t in val} == {"scene-0103", "scene-0916"}
-    assert [t.scene_id for t in train] == sorted(t.scene_id for t in train)
+    assert {t.scene_name for _, t in train} == {"scene-0061", "scene-0553"}
+    assert {t.scene_name for _, t in val} == {"scene-0103", "scene-0916"}
+    assert [t.scene_id for _, t in train] == sorted(t.scene_id for _, t in train)
     with pytest.raises(ValueError, match="needs a \\*-trainval version"):
         iter_tasks(dataset, "v1.0-mini", "val", config)
     with pytest.raises(ValueError, match="unknown nuScenes split"):
@@ -128,16 +137,16 @@ def test_tasks_follow_the_official_splits(dataset: Path) -> None:
 
 def test_scene_samples_carry_devkit_records(dataset: Path) -> None:
     (task, *_) = iter_tasks(dataset, "v1.0-mini", "mini_val", GTConfig(origin="lidar"))
-    results = convert_scene_chunk(task, frozenset())
+    results = convert(task, frozenset())
     nusc = load_devkit(str(dataset), "v1.0-mini")
-    scene = nusc.get("scene", task.scene_id)
+    scene = nusc.get("scene", task[1].scene_id)
     assert len(results) == scene["nbr_samples"] == 6
     assert all(isinstance(r, MapSample) for r in results)
     stamps = [r.timestamp_ns for r in results]
     assert stamps == sorted(stamps)
     for sample in results:
         record = nusc.get("sample", sample.sample_id)
-        assert record["scene_token"] == sample.scene_id == task.scene_id
+        assert record["scene_token"] == sample.scene_id == task[1].scene_id
         assert sample.timestamp_ns == record["timestamp"] * 1000
         assert sample.location == nusc.get("log", scene["log_token"])["location"]
         lidar = nusc.get("sample_data", record["data"]["LIDAR_TOP"])
@@ -163,28 +172,28 @@ def test_scene_samples_carry_devkit_records(dataset: Path) -> None:
 
 def test_devkit_and_map_index_load_once_per_process(dataset: Path) -> None:
     assert load_devkit(str(dataset), "v1.0-mini") is load_devkit(str(dataset), "v1.0-mini")
-    index = converter.load_map_index(str(dataset), "boston-seaport")
-    assert converter.load_map_index(str(dataset), "boston-seaport") is index
+    index = load_map_index(str(dataset), "boston-seaport")
+    assert load_map_index(str(dataset), "boston-seaport") is index
 
 
 def test_skip_ids_and_determinism(dataset: Path) -> None:
     (task, *_) = iter_tasks(dataset, "v1.0-mini", "mini_train", GTConfig(origin="ego"))
-    first = convert_scene_chunk(task, frozenset())
-    again = convert_scene_chunk(task, frozenset())
+    first = convert(task, frozenset())
+    again = convert(task, frozenset())
     for a, b in zip(first, again, strict=True):
         assert a.sample_id == b.sample_id
         assert np.array_equal(a.instance_points, b.instance_points)
         assert np.array_equal(a.mask, b.mask)
     skip = frozenset(s.sample_id for s in first[:2])
-    rest = convert_scene_chunk(task, skip)
+    rest = convert(task, skip)
     assert [s.sample_id for s in rest] == [s.sample_id for s in first[2:]]
 
 
 def test_origin_ego_and_lidar_differ_by_the_lidar_offset(dataset: Path) -> None:
     (ego_task, *_) = iter_tasks(dataset, "v1.0-mini", "mini_train", GTConfig(origin="ego"))
     (lidar_task, *_) = iter_tasks(dataset, "v1.0-mini", "mini_train", GTConfig(origin="lidar"))
-    ego = convert_scene_chunk(ego_task, frozenset())[0]
-    lidar = convert_scene_chunk(lidar_task, frozenset())[0]
+    ego = convert(ego_task, frozenset())[0]
+    lidar = convert(lidar_task, frozenset())[0]
     assert not np.array_equal(ego.instance_points, lidar.instance_points)
     # Divider vertices that are inside both patches are shifted by about the lidar's x offset.
     ego_first = ego.instance_polyline[0][:, :2]
@@ -233,9 +242,9 @@ def test_bad_dataroot_is_named(tmp_path: Path) -> None:
 def test_missing_or_old_map_fails_its_scenes_only(tmp_path: Path) -> None:
     root = _small(tmp_path / "b", num_scenes=4)
     (root / "maps" / "expansion" / "boston-seaport.json").unlink()
-    tasks = iter_tasks(root, "v1.0-mini", "mini_train", GTConfig())
+    converter = NuScenesConverter(root, "v1.0-mini", "mini_train", GTConfig())
     sink = _MemorySink()
-    summary = run_conversion(tasks, convert_scene_chunk, sink, workers=1)
+    summary = run_conversion(converter.list_tasks().tasks, converter.convert_task, sink, workers=1)
     (failure,) = summary.failures
     assert failure.bad_input and "boston-seaport.json" in failure.message
     assert "missing map-expansion JSON" in failure.message
@@ -249,13 +258,13 @@ def test_missing_or_old_map_fails_its_scenes_only(tmp_path: Path) -> None:
     (task, *_) = [
         t
         for t in iter_tasks(old_root, "v1.0-mini", "mini_train", GTConfig())
-        if t.scene_name == "scene-0061"
+        if t[1].scene_name == "scene-0061"
     ]
     with pytest.raises(InputError, match=r"map version 1\.2 is below 1\.3"):
-        convert_scene_chunk(task, frozenset())
+        convert(task, frozenset())
 
 
-def test_empty_patch_is_a_counted_discard(tmp_path: Path) -> None:
+def test_a_frame_without_map_elements_is_a_sample_with_zero_instances(tmp_path: Path) -> None:
     root = _small(tmp_path / "d")
     poses_path = root / "v1.0-mini" / "ego_pose.json"
     poses = json.loads(poses_path.read_text())
@@ -266,12 +275,15 @@ def test_empty_patch_is_a_counted_discard(tmp_path: Path) -> None:
         if pose["token"] == moved:
             pose["translation"] = [-5000.0, -5000.0, 0.0]
     poses_path.write_text(json.dumps(poses))
-    tasks = iter_tasks(root, "v1.0-mini", "mini_train", GTConfig())
+    converter = NuScenesConverter(root, "v1.0-mini", "mini_train", GTConfig())
     sink = _MemorySink()
-    summary = run_conversion(tasks, convert_scene_chunk, sink, workers=1)
-    assert summary.discarded == Counter({EMPTY_PATCH: 1})
-    assert summary.written == 2 and summary.exit_code == 0
-    assert converter.DATASET == sink.samples[0].dataset == "nuscenes"
+    summary = run_conversion(converter.list_tasks().tasks, converter.convert_task, sink, workers=1)
+    assert summary.discarded == Counter()
+    assert summary.written == 3 and summary.exit_code == 0
+    empty = [s for s in sink.samples if s.num_instances == 0]
+    assert len(empty) == 1 and empty[0].mask is not None and not empty[0].mask.any()
+    assert empty[0].instance_points.shape == (0, 20, 3)
+    assert converter.name == sink.samples[0].dataset == "nuscenes"
 
 
 def test_tables_the_devkit_cannot_load_fail_every_task_once(tmp_path: Path) -> None:
@@ -280,13 +292,12 @@ def test_tables_the_devkit_cannot_load_fail_every_task_once(tmp_path: Path) -> N
     records = json.loads(map_table.read_text())
     records[0]["log_tokens"] = records[0]["log_tokens"][1:]  # a log with no map record
     map_table.write_text(json.dumps(records))
-    tasks = iter_tasks(root, "v1.0-mini", "mini_train", GTConfig())
+    converter = NuScenesConverter(root, "v1.0-mini", "mini_train", GTConfig())
     summary = run_conversion(
-        tasks,
-        convert_scene_chunk,
+        converter.list_tasks().tasks,
+        converter.convert_task,
         _MemorySink(),
-        initializer=converter.preload_devkit,
-        initargs=(str(root), "v1.0-mini"),
+        initializer=converter.worker_init,
     )
     (failure,) = summary.failures
     assert failure.bad_input and "nuscenes-devkit cannot load these tables" in failure.message
@@ -302,4 +313,4 @@ def test_log_location_without_a_devkit_map(tmp_path: Path) -> None:
     log_table.write_text(json.dumps(logs))
     (task,) = iter_tasks(root, "v1.0-mini", "mini_train", GTConfig())
     with pytest.raises(InputError, match=r"atlantis.*unknown nuScenes location"):
-        convert_scene_chunk(task, frozenset())
+        convert(task, frozenset())

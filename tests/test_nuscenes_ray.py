@@ -12,7 +12,7 @@ import pytest
 
 from mapdata.cache.reader import MapCache
 from mapdata.cli.prepare_nuscenes import main
-from mapdata.converters.synthetic.nuscenes import write_nuscenes
+from mapdata.synthetic.nuscenes import write_nuscenes
 from tests.test_nuscenes_cli import REPO_ROOT, _args
 
 

@@ -20,11 +20,11 @@ from hypothesis import strategies as st
 from nuscenes.map_expansion.map_api import NuScenesMap
 from scipy.optimize import linear_sum_assignment
 
-from mapdata.converters.nuscenes_map_index import MapIndex
-from mapdata.converters.synthetic.nuscenes import write_nuscenes
+from mapdata.converters.nuscenes.map_index import MapIndex
 from mapdata.geometry import Frame
+from mapdata.synthetic.nuscenes import write_nuscenes
 from mapdata.types import MapClass
-from tests.nuscenes_reference import reference_instances
+from tests.reference.nuscenes import reference_instances
 
 TOLERANCE = 0.01  # m
 LOCATION = "boston-seaport"

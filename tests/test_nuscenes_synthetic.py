@@ -14,14 +14,14 @@ from nuscenes.map_expansion.map_api import NuScenesMap
 from nuscenes.nuscenes import NuScenes
 from nuscenes.utils.splits import create_splits_scenes
 
-from mapdata.converters.nuscenes import TABLES
-from mapdata.converters.synthetic.nuscenes import (
+from mapdata.converters.nuscenes.tables import TABLES
+from mapdata.synthetic.nuscenes import (
     CAMERAS,
     official_scene_names,
     write_nuscenes,
 )
-from mapdata.converters.synthetic.nuscenes_map import TokenSource, build_map_json
-from mapdata.converters.synthetic.nuscenes_roads import generate_network
+from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
+from mapdata.synthetic.nuscenes_roads import generate_network
 
 # Every table NuScenesMap (devkit 1.2.0) reads.
 MAP_TABLES = (

@@ -259,11 +259,14 @@ def test_the_av2_converter_on_ray_writes_what_it_writes_locally(
 ) -> None:
     av2 = pytest.importorskip("mapdata.converters.av2", reason="the AV2 converter is not here")
     config = GTConfig()
-    logs = av2.iter_tasks(av2_sensor_val.parent, "val", config=config, frames="poses", hz=1.0)[:2]
+    converter = av2.Av2Converter(av2_sensor_val.parent, "val", config, frames="poses", hz=1.0)
+    logs = converter.list_tasks().tasks[:2]
     summaries = {}
     for executor in ("local", "ray"):
-        with CacheWriter(tmp_path / executor, config, av2.DATASET, "val") as writer:
-            summaries[executor] = run_conversion(logs, av2.convert_log, writer, executor=executor)
+        with CacheWriter(tmp_path / executor, config, converter.name, "val") as writer:
+            summaries[executor] = run_conversion(
+                logs, converter.convert_task, writer, executor=executor
+            )
     assert summaries["ray"].exit_code == summaries["local"].exit_code == 0
     assert summaries["ray"].written == summaries["local"].written > 0
     assert_same_samples(tmp_path / "ray", list(MapCache(tmp_path / "local", with_mask=True)))

@@ -1,4 +1,4 @@
-"""prepare_nuscenes: convert a nuScenes split into a mapdata Parquet cache.
+"""`prepare_nuscenes`: convert a nuScenes split into a mapdata Parquet cache.
 
     prepare_nuscenes --root DATAROOT --version v1.0-trainval --split val --out DIR [options]
 
@@ -11,63 +11,18 @@ from __future__ import annotations
 
 import argparse
 import sys
-from importlib import metadata
-from pathlib import Path
 
-from mapdata.cli.common import add_conversion_options, config_from_args, convert_to_cache
-from mapdata.converters.nuscenes import (
-    DATASET,
-    SPLITS,
-    convert_scene_chunk,
-    iter_tasks,
-    preload_devkit,
-)
-from mapdata.errors import InputError
+from mapdata.cli import prepare
+
+DATASET = "nuscenes"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="prepare_nuscenes", description="Convert a nuScenes split into a mapdata cache."
-    )
-    parser.add_argument("--root", type=Path, required=True, help="nuScenes dataroot")
-    parser.add_argument("--version", required=True, help="table folder, e.g. v1.0-trainval")
-    parser.add_argument("--split", required=True, choices=SPLITS)
-    parser.add_argument("--out", type=Path, required=True, help="cache directory")
-    add_conversion_options(parser, default_origin="lidar")
-    return parser
+    return prepare.build_parser(DATASET)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        config = config_from_args(args)
-    except ValueError as error:
-        parser.error(str(error))
-    if args.workers < 1 or (args.limit is not None and args.limit < 1):
-        parser.error("--workers and --limit must be >= 1")
-    try:
-        tasks = iter_tasks(args.root, args.version, args.split, config)
-    except (InputError, ValueError) as error:
-        print(f"prepare_nuscenes: {error}", file=sys.stderr)
-        return 2
-    try:
-        summary = convert_to_cache(
-            args,
-            config,
-            DATASET,
-            tasks,
-            convert_scene_chunk,
-            versions={"nuscenes-devkit": metadata.version("nuscenes-devkit")},
-            desc=f"nuScenes {args.split}",
-            initializer=preload_devkit,
-            initargs=(str(args.root), args.version),
-        )
-    except InputError as error:
-        print(f"prepare_nuscenes: {error}", file=sys.stderr)
-        return 2
-    print(f"prepare_nuscenes: {summary.line()}")
-    return summary.exit_code
+    return prepare.main(DATASET, argv)
 
 
 def run() -> None:

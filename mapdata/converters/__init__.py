@@ -1,1 +1,1 @@
-"""Dataset adapters: read nuScenes / AV2 with their devkits and yield MapSample records."""
+"""Dataset converters: one folder per dataset behind `base.DatasetConverter`, see `registry`."""

@@ -22,7 +22,7 @@ import pyarrow as pa
 import pyarrow.feather as feather
 from scipy.spatial.transform import Rotation
 
-from mapdata.converters.av2_frames import RING_CAMERAS
+from mapdata.converters.av2.frames import RING_CAMERAS
 
 _STEREO = ("stereo_front_left", "stereo_front_right")
 # Yaw of each ring camera's optical axis relative to the ego's x axis, degrees.

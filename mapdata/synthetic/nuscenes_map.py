@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from mapdata.converters.synthetic.nuscenes_roads import RoadNetwork
+from mapdata.synthetic.nuscenes_roads import RoadNetwork
 
 MAP_VERSION = "1.3"
 

@@ -1,9 +1,9 @@
 """Seeded synthetic MapSamples of realistic size, for the cache's tests and benchmark.
 
 Each sample looks like a real one to the storage layer: smooth polylines with noisy float
-mantissas (about 10 dividers, 2 closed crossings and 8 boundaries of ~30 vertices), resampled
-points, 7 cameras and a sparse line-drawing mask. Geometry rules are not the point here;
-the real GT comes from the converters.
+mantissas (about 10 dividers, 2 closed crossings and 8 boundaries of ~30 vertices), 7 cameras,
+and the fixed-number points and mask the core's `make_sample` builds from them. Geometry rules
+are not the point here; the real GT comes from the converters.
 """
 
 from __future__ import annotations
@@ -11,20 +11,14 @@ from __future__ import annotations
 import zlib
 from dataclasses import replace
 
-import cv2
 import numpy as np
 
-from mapdata.types import CameraRecord, GTConfig, MapClass, MapSample
+from mapdata.sample import make_sample
+from mapdata.types import CameraRecord, GTConfig, MapClass, MapInstance, MapSample
 
-RING_CAMERAS = (
-    "ring_front_center",
-    "ring_front_right",
-    "ring_front_left",
-    "ring_rear_right",
-    "ring_rear_left",
-    "ring_side_right",
-    "ring_side_left",
-)
+# Dataset-neutral names: the cache layer stores whatever cameras a converter gives it.
+CAMERAS = tuple(f"camera_{i}" for i in range(7))
+LOCATION = "synthetic"
 
 
 def _smooth_line(rng: np.random.Generator, roi: tuple[float, ...], vertices: int) -> np.ndarray:
@@ -50,45 +44,16 @@ def _ring(rng: np.random.Generator, roi: tuple[float, ...], vertices: int) -> np
     return np.clip(xy, (x_min, y_min), (x_max, y_max))
 
 
-def _resample(xy: np.ndarray, num_points: int) -> np.ndarray:
-    """Equal arc-length resampling of one polyline (float64), endpoints kept."""
-    lengths = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(xy[:, :2], axis=0), axis=1))]
-    targets = np.linspace(0.0, lengths[-1], num_points)
-    return np.stack([np.interp(targets, lengths, xy[:, d]) for d in range(xy.shape[1])], axis=1)
-
-
-def _draw_mask(config: GTConfig, classes: np.ndarray, lines: list[np.ndarray]) -> np.ndarray:
-    channels, height, width = config.raster_shape
-    _, _, x_max, y_max = config.roi
-    mask = np.zeros((channels, height, width), np.uint8)
-    for class_id, line in zip(classes, lines, strict=True):
-        pixels = np.stack(
-            [(y_max - line[:, 1]) / config.resolution, (x_max - line[:, 0]) / config.resolution],
-            axis=1,
-        )
-        channel = 0 if config.merged_mask else int(class_id)
-        cv2.polylines(
-            mask[channel],
-            [np.round(pixels * 4).astype(np.int32)],
-            False,
-            1,
-            config.thickness,
-            cv2.LINE_8,
-            2,
-        )
-    return mask
-
-
 def _calibration(scene_id: str) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per-scene camera calibration (constant within a log, as in the real datasets)."""
     rng = np.random.default_rng(zlib.crc32(scene_id.encode()))
     calibration = []
-    for _ in RING_CAMERAS:
+    for _ in CAMERAS:
         intrinsics = np.array([[1700.0, 0, 980], [0, 1700.0, 775], [0, 0, 1]])
         intrinsics[:2] += rng.normal(0, 1, (2, 3)) * [[1, 0, 1], [0, 1, 1]]
-        cam2ego = np.eye(4)
-        cam2ego[:3, 3] = rng.normal(0, 1, 3)
-        calibration.append((intrinsics, cam2ego))
+        ego_from_camera = np.eye(4)
+        ego_from_camera[:3, 3] = rng.normal(0, 1, 3)
+        calibration.append((intrinsics, ego_from_camera))
     return calibration
 
 
@@ -106,9 +71,7 @@ def synthetic_sample(
     with_mask: bool = True,
 ) -> MapSample:
     """One sample with `counts` (dividers, crossings, boundaries) of about `vertices` vertices."""
-    classes: list[int] = []
-    lines: list[np.ndarray] = []
-    closed: list[bool] = []
+    instances: list[MapInstance] = []
     for class_id, count in zip(MapClass, counts, strict=True):
         for _ in range(count):
             k = max(2, int(rng.integers(vertices // 2, vertices * 3 // 2 + 1)))
@@ -121,43 +84,41 @@ def synthetic_sample(
             )
             if is_ring:
                 z[-1] = z[0]
-            classes.append(int(class_id))
-            lines.append(np.column_stack([xy, z]))
-            closed.append(is_ring)
-    points = [_resample(line, config.num_points) for line in lines]
+            instances.append(MapInstance(class_id, np.column_stack([xy, z]), is_ring))
     yaw = rng.uniform(-np.pi, np.pi)
-    ego2global = np.eye(4)
-    ego2global[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
-    ego2global[:3, 3] = rng.uniform(-2000, 2000, 3)
+    global_from_ego = np.eye(4)
+    global_from_ego[:3, :3] = [
+        [np.cos(yaw), -np.sin(yaw), 0],
+        [np.sin(yaw), np.cos(yaw), 0],
+        [0, 0, 1],
+    ]
+    global_from_ego[:3, 3] = rng.uniform(-2000, 2000, 3)
     cameras = [
         CameraRecord(
             name,
-            f"val/{scene_id}/sensors/cameras/{name}/{timestamp_ns}.jpg",
+            f"{split}/{scene_id}/cameras/{name}/{timestamp_ns}.jpg",
             timestamp_ns,
             2048,
             1550,
             intrinsics,
-            cam2ego,
+            ego_from_camera,
         )
-        for name, (intrinsics, cam2ego) in zip(RING_CAMERAS, _calibration(scene_id), strict=True)
+        for name, (intrinsics, ego_from_camera) in zip(CAMERAS, _calibration(scene_id), strict=True)
     ]
-    class_array = np.array(classes, np.int8)
-    return MapSample(
+    sample = make_sample(
         sample_id=f"{scene_id}/{timestamp_ns}",
         dataset=dataset,
         split=split,
         scene_id=scene_id,
-        location="PIT",
+        location=LOCATION,
         timestamp_ns=int(timestamp_ns),
-        ego2global=ego2global,
-        lidar2ego=np.eye(4),
+        ego2global=global_from_ego,
+        lidar2ego=None,
         cameras=cameras,
-        instance_class=class_array,
-        instance_closed=np.array(closed, bool),
-        instance_polyline=[line.astype(np.float32) for line in lines],
-        instance_points=(np.array(points, np.float32).reshape(len(lines), config.num_points, 3)),
-        mask=_draw_mask(config, class_array, lines) if with_mask else None,
+        instances=instances,
+        config=config,
     )
+    return sample if with_mask else replace(sample, mask=None)
 
 
 def synthetic_samples(

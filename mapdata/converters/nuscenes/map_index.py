@@ -20,15 +20,13 @@ from nuscenes.map_expansion.map_api import NuScenesMap
 
 from mapdata.errors import InputError
 from mapdata.geometry import Frame, line_parts, polygon_outlines, roi_box
+from mapdata.geometry_batch import POLYGON, ROI_MARGIN, Roi
 from mapdata.types import MapClass, MapInstance
 
 LOGGER = logging.getLogger(__name__)
 DIVIDER_LAYERS = ("road_divider", "lane_divider")
-ROI_MARGIN = 0.2  # m: ped-crossing rings clip to the ROI grown by it, boundaries to it shrunk
 CHUNK_SEGMENTS = 48  # segments per indexed piece of the map-wide boundary outline
-_POLYGON_TYPE = 3  # shapely geometry type id
 SLIVER_AREA = 1e-6  # m²: a union ring enclosing less is a numerical sliver
-Roi = tuple[float, float, float, float]
 
 
 class _Nodes:
@@ -38,6 +36,11 @@ class _Nodes:
         self.path = nmap.json_fname
         self.row = {node["token"]: i for i, node in enumerate(nmap.node)}
         self.xy = np.array([(node["x"], node["y"]) for node in nmap.node], dtype=np.float64)
+        self.xy = self.xy.reshape(-1, 2)
+        bad = ~np.isfinite(self.xy).all(axis=1)
+        if bad.any():
+            token = nmap.node[int(np.flatnonzero(bad)[0])]["token"]
+            raise InputError(self.path, f"node {token}", "non-finite (NaN/inf) coordinate")
 
     def rows(self, tokens: list[str], record: str) -> list[int]:
         try:
@@ -113,7 +116,7 @@ def _boundary_chunks(
     union = shapely.union_all(np.asarray(surfaces, dtype=object))
     parts = shapely.get_parts(union)
     polygons = shapely.orient_polygons(
-        parts[shapely.get_type_id(parts) == _POLYGON_TYPE], exterior_cw=True
+        parts[shapely.get_type_id(parts) == POLYGON], exterior_cw=True
     )
     rings = list(shapely.get_exterior_ring(polygons))
     rings += [

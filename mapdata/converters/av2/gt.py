@@ -1,7 +1,7 @@
 """AV2 map instances (GT_SPEC "Argoverse 2 rules") for all frames of a log, batched.
 
 Geometry is clipped in 2D in the city frame, then every vertex is moved with the full SE(3)
-inverse of city_SE3_ego, so z is the map's height relative to the ego. Instances come out as
+inverse of city_from_ego, so z is the map's height relative to the ego. Instances come out as
 dividers, then ped crossings, then boundaries, each in the order the rules give them.
 
 Each shapely step is one vectorized call over all frames of the log, so per-call overhead is
@@ -18,39 +18,40 @@ import numpy as np
 import shapely
 from shapely import Polygon
 
-from mapdata.converters.av2_crossings import crossings_by_frame
-from mapdata.converters.av2_index import LogIndex
-from mapdata.converters.av2_lines import (
-    MULTILINESTRING,
+from mapdata.converters.av2.crossings import crossings_by_frame
+from mapdata.converters.av2.index import LogIndex
+from mapdata.geometry import Frame, roi_box
+from mapdata.geometry_batch import (
     POLYGON,
+    ROI_MARGIN,
+    Roi,
     boxes_touch,
     closed_lines,
     coords_by_line,
+    cut_merge_explode,
     groups,
     line_parts,
     move,
     pairs_within,
 )
-from mapdata.geometry import Frame, roi_box
 from mapdata.types import GTConfig, MapClass, MapInstance
 
 DEDUP_BUFFER_M = 1.0
 DEDUP_IOU = 0.9
-OUTLINE_MARGIN_M = 0.2
 
 
-def ego_from_city(city_SE3_ego: np.ndarray) -> np.ndarray:
-    """ego_SE3_city computed as av2's `SE3.inverse` does (R^T, R^T·(-t)), bit for bit."""
-    rotation_t = city_SE3_ego[:3, :3].T
+def ego_from_city(city_from_ego: np.ndarray) -> np.ndarray:
+    """ego_from_city computed as av2's `SE3.inverse` does (R^T, R^T·(-t)), bit for bit."""
+    rotation_t = city_from_ego[:3, :3].T
     inverse = np.eye(4)
     inverse[:3, :3] = rotation_t
-    inverse[:3, 3] = rotation_t.dot(-city_SE3_ego[:3, 3])
+    inverse[:3, 3] = rotation_t.dot(-city_from_ego[:3, 3])
     return inverse
 
 
 @functools.lru_cache(maxsize=8)
-def _inner_box(roi: tuple[float, float, float, float]) -> Polygon:
-    return roi_box(roi, margin=-OUTLINE_MARGIN_M)
+def _inner_box(roi: Roi) -> Polygon:
+    return roi_box(roi, margin=-ROI_MARGIN)
 
 
 # ----------------------------------------------------------------------------- dividers
@@ -146,10 +147,7 @@ def _outlines(unions: np.ndarray, inner: Polygon) -> list[list[tuple[np.ndarray,
     order = np.lexsort((np.arange(len(rings)), is_hole, ring_union))
     rings, ring_union = rings[order], ring_union[order]
     coords, ring_of = shapely.get_coordinates(rings, include_z=True, return_index=True)
-    cut = shapely.intersection(shapely.linestrings(coords, indices=ring_of), inner)
-    multi = shapely.get_type_id(cut) == MULTILINESTRING
-    cut[multi] = shapely.line_merge(cut[multi])
-    lines, owner = line_parts(cut)
+    lines, owner = cut_merge_explode(shapely.linestrings(coords, indices=ring_of), inner)
     line_coords, spans = coords_by_line(lines)
     closed = closed_lines(line_coords, spans).tolist()
     for k, span in enumerate(spans):
@@ -178,7 +176,7 @@ def _patches(poses: np.ndarray, roi: tuple[float, float, float, float]) -> np.nd
 
 
 def log_instances(index: LogIndex, poses: np.ndarray, config: GTConfig) -> list[list[MapInstance]]:
-    """Map instances of every frame (city_SE3_ego [F, 4, 4]): dividers, crossings, boundaries."""
+    """Map instances of every frame (city_from_ego [F, 4, 4]): dividers, crossings, boundaries."""
     count = len(poses)
     if count == 0:
         return []
@@ -200,10 +198,3 @@ def log_instances(index: LogIndex, poses: np.ndarray, config: GTConfig) -> list[
         + [MapInstance(MapClass.BOUNDARY, line, closed) for line, closed in boundaries[f]]
         for f in range(count)
     ]
-
-
-def frame_instances(
-    index: LogIndex, city_SE3_ego: np.ndarray, config: GTConfig
-) -> list[MapInstance]:
-    """Map instances of one frame (a batch of one)."""
-    return log_instances(index, np.asarray(city_SE3_ego)[None], config)[0]

@@ -1,4 +1,9 @@
-"""Small vectorized helpers shared by the AV2 GT steps: grouping, line parts, SE(3) moves."""
+"""Batched geometry steps both converters share: one shapely 2 call over many geometries.
+
+The ROI type and margin, shapely type ids, grouping of rows by owner, per-frame SE(3) moves,
+and the cut / line-merge / explode step of the outline rules (GT_SPEC). `mapdata.geometry`
+holds the per-frame steps (frames, patches, outlines of one union) built on these.
+"""
 
 from __future__ import annotations
 
@@ -7,11 +12,20 @@ import itertools
 import numpy as np
 import shapely
 
-from mapdata.geometry import transform_points_se3
-
+Roi = tuple[float, float, float, float]
+# m: crossing rings are cut by the ROI grown by it (nuScenes) or shrunk by it (AV2), boundaries
+# by the ROI shrunk by it (GT_SPEC).
+ROI_MARGIN = 0.2
 LINESTRING = shapely.GeometryType.LINESTRING
 MULTILINESTRING = shapely.GeometryType.MULTILINESTRING
 POLYGON = shapely.GeometryType.POLYGON
+
+
+def transform_points_se3(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """Apply a 4×4 rigid transform to [K, 3] points."""
+    pts = np.asarray(points, dtype=np.float64)
+    mat = np.asarray(matrix, dtype=np.float64)
+    return pts @ mat[:3, :3].T + mat[:3, 3]
 
 
 def groups(owner: np.ndarray, count: int) -> list[slice]:
@@ -20,16 +34,16 @@ def groups(owner: np.ndarray, count: int) -> list[slice]:
     return [slice(int(a), int(b)) for a, b in itertools.pairwise(bounds)]
 
 
-def move(coords: np.ndarray, frame_of: np.ndarray, inverses: np.ndarray) -> np.ndarray:
-    """Move each frame's vertices (rows sorted by frame) with that frame's ego_SE3_city.
+def move(coords: np.ndarray, frame_of: np.ndarray, a_from_b: np.ndarray) -> np.ndarray:
+    """Move each frame's vertices (rows sorted by frame) with that frame's 4×4 transform.
 
     One matrix product per frame over all of that frame's vertices, so a frame's result never
     depends on the other frames of the batch.
     """
     moved = np.empty_like(coords)
-    for f, rows in enumerate(groups(frame_of, len(inverses))):
+    for f, rows in enumerate(groups(frame_of, len(a_from_b))):
         if rows.stop > rows.start:
-            moved[rows] = transform_points_se3(coords[rows], inverses[f])
+            moved[rows] = transform_points_se3(coords[rows], a_from_b[f])
     return moved
 
 
@@ -44,6 +58,17 @@ def line_parts(geoms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     owner = first[second]
     keep = (shapely.get_type_id(parts) == LINESTRING) & ~shapely.is_empty(parts)
     return parts[keep], owner[keep]
+
+
+def cut_merge_explode(lines: np.ndarray, box: shapely.Polygon) -> tuple[np.ndarray, np.ndarray]:
+    """Cut lines by a box, line-merge each multi-part cut, explode into LineStrings.
+
+    Returns the parts in order and the index of the input line of each (GT_SPEC outline rule).
+    """
+    cut = shapely.intersection(lines, box)
+    multi = shapely.get_type_id(cut) == MULTILINESTRING
+    cut[multi] = shapely.line_merge(cut[multi])
+    return line_parts(cut)
 
 
 def coords_by_line(lines: np.ndarray) -> tuple[np.ndarray, list[slice]]:

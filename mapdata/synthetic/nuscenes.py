@@ -20,9 +20,9 @@ import cv2
 import numpy as np
 import shapely
 
-from mapdata.converters.nuscenes import TABLES
-from mapdata.converters.synthetic.nuscenes_map import TokenSource, build_map_json
-from mapdata.converters.synthetic.nuscenes_roads import LANE_WIDTH, RoadNetwork, generate_network
+from mapdata.converters.nuscenes.tables import TABLES
+from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
+from mapdata.synthetic.nuscenes_roads import LANE_WIDTH, RoadNetwork, generate_network
 
 LOCATIONS = (
     "singapore-onenorth",

@@ -12,12 +12,11 @@ import numpy as np
 import shapely
 from shapely import Polygon
 
-from mapdata.converters.av2_lines import (
-    MULTILINESTRING,
+from mapdata.geometry_batch import (
     boxes_touch,
     coords_by_line,
+    cut_merge_explode,
     groups,
-    line_parts,
     pairs_within,
 )
 
@@ -126,10 +125,7 @@ def crossings_by_frame(
     polygon_frame = merged_frame[owner]
     exteriors = shapely.get_exterior_ring(shapely.orient_polygons(polygons, exterior_cw=False))
     coords, ring_of = shapely.get_coordinates(exteriors, include_z=True, return_index=True)
-    cut = shapely.intersection(shapely.linestrings(coords, indices=ring_of), inner)
-    multi = shapely.get_type_id(cut) == MULTILINESTRING
-    cut[multi] = shapely.line_merge(cut[multi])
-    lines, line_owner = line_parts(cut)
+    lines, line_owner = cut_merge_explode(shapely.linestrings(coords, indices=ring_of), inner)
     line_coords, spans = coords_by_line(lines)
     for p, pieces in enumerate(groups(line_owner, len(polygons))):
         if pieces.stop > pieces.start:  # several pieces: concatenated in order into one line

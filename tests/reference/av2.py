@@ -18,27 +18,27 @@ from shapely import affinity, ops
 from shapely.geometry import LineString, MultiLineString, MultiPolygon, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-from mapdata.converters.av2_map import LogMap
+from mapdata.converters.av2.log_map import LogMap
 
 DIVIDER, PED_CROSSING, BOUNDARY = 0, 1, 2
 
 
-def patch_polygon(city_SE3_ego: np.ndarray, roi: tuple[float, float, float, float]) -> Polygon:
+def patch_polygon(city_from_ego: np.ndarray, roi: tuple[float, float, float, float]) -> Polygon:
     """The ROI rectangle rotated by the ego's yaw and moved to its position, in city coords."""
-    yaw = math.atan2(city_SE3_ego[1, 0], city_SE3_ego[0, 0])
+    yaw = math.atan2(city_from_ego[1, 0], city_from_ego[0, 0])
     c, s = math.cos(yaw), math.sin(yaw)
     x0, y0, x1, y1 = roi
     corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-    return Polygon(corners @ np.array([[c, -s], [s, c]]).T + city_SE3_ego[:2, 3])
+    return Polygon(corners @ np.array([[c, -s], [s, c]]).T + city_from_ego[:2, 3])
 
 
-def to_ego(coords: np.ndarray, ego_SE3_city: np.ndarray) -> np.ndarray:
-    return coords @ ego_SE3_city[:3, :3].T + ego_SE3_city[:3, 3]
+def to_ego(coords: np.ndarray, ego_from_city: np.ndarray) -> np.ndarray:
+    return coords @ ego_from_city[:3, :3].T + ego_from_city[:3, 3]
 
 
-def polygon_to_ego(polygon: Polygon, ego_SE3_city: np.ndarray) -> Polygon:
-    exterior = to_ego(np.array(polygon.exterior.coords), ego_SE3_city)
-    holes = [to_ego(np.array(ring.coords), ego_SE3_city) for ring in polygon.interiors]
+def polygon_to_ego(polygon: Polygon, ego_from_city: np.ndarray) -> Polygon:
+    exterior = to_ego(np.array(polygon.exterior.coords), ego_from_city)
+    holes = [to_ego(np.array(ring.coords), ego_from_city) for ring in polygon.interiors]
     return Polygon(exterior, holes)
 
 
@@ -56,7 +56,7 @@ def line_parts(geom: BaseGeometry) -> list[LineString]:
 
 
 def clip_polygon_to_ego(
-    polygon: Polygon, patch: Polygon, ego_SE3_city: np.ndarray
+    polygon: Polygon, patch: Polygon, ego_from_city: np.ndarray
 ) -> MultiPolygon | None:
     """A valid map polygon clipped to the patch, moved to the ego frame; None if nothing's left."""
     if not polygon.is_valid:
@@ -69,7 +69,7 @@ def clip_polygon_to_ego(
     for piece in pieces:
         if not isinstance(piece, Polygon) or piece.is_empty:
             continue
-        ego_piece = polygon_to_ego(piece, ego_SE3_city)
+        ego_piece = polygon_to_ego(piece, ego_from_city)
         if ego_piece.is_valid:
             moved.append(ego_piece)
     return MultiPolygon(moved) if moved else None
@@ -102,7 +102,7 @@ def _reference_paths(side: dict[int, dict]) -> list[LineString]:
     return paths
 
 
-def reference_dividers(log_map: LogMap, patch: Polygon, ego_SE3_city: np.ndarray) -> list:
+def reference_dividers(log_map: LogMap, patch: Polygon, ego_from_city: np.ndarray) -> list:
     nearby = []
     for ls in log_map.lane_segments:
         polygon = Polygon(ls.polygon_boundary)
@@ -135,7 +135,7 @@ def reference_dividers(log_map: LogMap, patch: Polygon, ego_SE3_city: np.ndarray
     lines = []
     for path in _reference_paths(left) + _reference_paths(right):
         for part in line_parts(path.intersection(patch)):
-            lines.append(LineString(to_ego(np.array(part.coords), ego_SE3_city)))
+            lines.append(LineString(to_ego(np.array(part.coords), ego_from_city)))
     buffers = [line.buffer(1.0, cap_style="flat", join_style="mitre") for line in lines]
     removed = [False] * len(lines)
     kept = []
@@ -195,11 +195,11 @@ def concat_outline(geom: BaseGeometry) -> np.ndarray | None:
 
 
 def reference_crossings(
-    log_map: LogMap, patch: Polygon, ego_SE3_city: np.ndarray, inner_box: Polygon
+    log_map: LogMap, patch: Polygon, ego_from_city: np.ndarray, inner_box: Polygon
 ) -> list:
     polys = []
     for pc in log_map.crossings:
-        clipped = clip_polygon_to_ego(Polygon(pc.polygon), patch, ego_SE3_city)
+        clipped = clip_polygon_to_ego(Polygon(pc.polygon), patch, ego_from_city)
         if clipped is not None:
             polys.append(clipped)
     axes = [long_axis(p) for p in polys]
@@ -230,11 +230,11 @@ def reference_crossings(
 
 # ----------------------------------------------------------------------------- boundaries
 def reference_boundaries(
-    log_map: LogMap, patch: Polygon, ego_SE3_city: np.ndarray, inner_box: Polygon
+    log_map: LogMap, patch: Polygon, ego_from_city: np.ndarray, inner_box: Polygon
 ) -> list:
     pieces = []
     for da in log_map.drivable_areas:
-        clipped = clip_polygon_to_ego(Polygon(da.xyz), patch, ego_SE3_city)
+        clipped = clip_polygon_to_ego(Polygon(da.xyz), patch, ego_from_city)
         if clipped is not None:
             pieces.append(clipped)
     if not pieces:
@@ -252,16 +252,16 @@ def reference_boundaries(
 
 
 def reference_instances(
-    log_map: LogMap, city_SE3_ego: np.ndarray, roi: tuple[float, float, float, float]
+    log_map: LogMap, city_from_ego: np.ndarray, roi: tuple[float, float, float, float]
 ) -> list[tuple[int, np.ndarray]]:
     """(class id, [K, 3] ego-frame polyline) per instance: dividers, crossings, boundaries."""
-    patch = patch_polygon(city_SE3_ego, roi)
-    city_pose = SE3(rotation=city_SE3_ego[:3, :3], translation=city_SE3_ego[:3, 3])
-    ego_SE3_city = city_pose.inverse().transform_matrix
+    patch = patch_polygon(city_from_ego, roi)
+    city_pose = SE3(rotation=city_from_ego[:3, :3], translation=city_from_ego[:3, 3])
+    ego_from_city = city_pose.inverse().transform_matrix
     x0, y0, x1, y1 = roi
     inner_box = box(x0 + 0.2, y0 + 0.2, x1 - 0.2, y1 - 0.2)
     return (
-        reference_dividers(log_map, patch, ego_SE3_city)
-        + reference_crossings(log_map, patch, ego_SE3_city, inner_box)
-        + reference_boundaries(log_map, patch, ego_SE3_city, inner_box)
+        reference_dividers(log_map, patch, ego_from_city)
+        + reference_crossings(log_map, patch, ego_from_city, inner_box)
+        + reference_boundaries(log_map, patch, ego_from_city, inner_box)
     )

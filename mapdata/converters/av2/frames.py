@@ -17,7 +17,7 @@ import pyarrow.feather as feather
 from av2.geometry.geometry import quat_to_mat
 
 from mapdata.errors import InputError
-from mapdata.types import CameraRecord, Discard
+from mapdata.types import CameraRecord, Discard, DiscardReason
 
 RING_CAMERAS: tuple[str, ...] = (
     "ring_front_center",
@@ -35,15 +35,15 @@ POSE_TOLERANCE_NS = 50_000_000
 # Half the 20 Hz camera period: the nearest image of an on-time camera is never farther away.
 CAMERA_TOLERANCE_NS = 25_000_000
 FRAME_MODES = ("sensor", "poses")
-DISCARD_POSE_GAP = "pose_gap"
-DISCARD_MISSING_CAMERA = "missing_camera"
+# A quaternion shorter than this has no rotation to normalize to.
+MIN_QUATERNION_NORM = 1e-9
 
 _POSE_COLUMNS = ("timestamp_ns", "qw", "qx", "qy", "qz", "tx_m", "ty_m", "tz_m")
 
 
 @dataclass(frozen=True)
 class Poses:
-    """city_SE3_ego per timestamp: int64 [T] sorted, float64 [T, 4, 4]."""
+    """city_from_ego per timestamp: int64 [T] sorted, float64 [T, 4, 4]."""
 
     timestamps_ns: np.ndarray
     matrices: np.ndarray
@@ -51,9 +51,9 @@ class Poses:
 
 @dataclass(frozen=True)
 class Calibration:
-    """ego_SE3_sensor per sensor name, and (intrinsics [3, 3], width, height) per camera."""
+    """ego_from_sensor per sensor name, and (intrinsics [3, 3], width, height) per camera."""
 
-    ego_SE3_sensor: dict[str, np.ndarray]
+    ego_from_sensor: dict[str, np.ndarray]
     cameras: dict[str, tuple[np.ndarray, int, int]]
 
 
@@ -97,14 +97,31 @@ def _float_columns(table: pa.Table, names: tuple[str, ...], path: Path, record: 
     return values
 
 
+def _check_quaternions(quat_wxyz: np.ndarray, path: Path, record: str) -> None:
+    """Refuse zero (or near-zero) quaternions: they encode no rotation."""
+    short = np.linalg.norm(quat_wxyz, axis=1) < MIN_QUATERNION_NORM
+    if short.any():
+        row = int(np.flatnonzero(short)[0])
+        raise InputError(path, f"{record} row {row}", "zero quaternion (qw, qx, qy, qz)")
+
+
+def _timestamps(table: pa.Table, path: Path, record: str) -> np.ndarray:
+    """The int64 `timestamp_ns` column; another type is refused, never cast."""
+    kind = table.schema.field("timestamp_ns").type
+    if not pa.types.is_integer(kind):
+        raise InputError(path, record, f"timestamp_ns must be an integer column, got {kind}")
+    return table["timestamp_ns"].to_numpy().astype(np.int64)
+
+
 def read_poses(log_dir: Path) -> Poses:
     """The log's ego poses, sorted by time; an InputError for a missing, empty or broken file."""
     path = log_dir / POSES_FILE
     table = _read_table(path, log_dir.name, _POSE_COLUMNS)
     if table.num_rows == 0:
         raise InputError(path, log_dir.name, "no poses: the log has not a single frame")
-    timestamps = table["timestamp_ns"].to_numpy().astype(np.int64)
+    timestamps = _timestamps(table, path, log_dir.name)
     values = _float_columns(table, _POSE_COLUMNS[1:], path, log_dir.name)
+    _check_quaternions(values[:, :4], path, log_dir.name)
     order = np.argsort(timestamps, kind="stable")
     timestamps, values = timestamps[order], values[order]
     if (np.diff(timestamps) == 0).any():
@@ -120,9 +137,10 @@ def read_calibration(log_dir: Path) -> Calibration | None:
     extrinsics_path = folder / "egovehicle_SE3_sensor.feather"
     extr = _read_table(extrinsics_path, log_dir.name, ("sensor_name", *_POSE_COLUMNS[1:]))
     values = _float_columns(extr, _POSE_COLUMNS[1:], extrinsics_path, log_dir.name)
+    _check_quaternions(values[:, :4], extrinsics_path, log_dir.name)
     matrices = _se3(values[:, :4], values[:, 4:])
     names = [str(n) for n in extr["sensor_name"].to_pylist()]
-    ego_SE3_sensor = {name: matrices[i] for i, name in enumerate(names)}
+    ego_from_sensor = {name: matrices[i] for i, name in enumerate(names)}
     intrinsics_path = folder / "intrinsics.feather"
     int_columns = ("fx_px", "fy_px", "cx_px", "cy_px", "height_px", "width_px")
     intr = _read_table(intrinsics_path, log_dir.name, ("sensor_name", *int_columns))
@@ -132,14 +150,14 @@ def read_calibration(log_dir: Path) -> Calibration | None:
         fx, fy, cx, cy, height, width = k[i]
         matrix = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
         cameras[name] = (matrix, int(width), int(height))
-    return Calibration(ego_SE3_sensor, cameras)
+    return Calibration(ego_from_sensor, cameras)
 
 
-def lidar2ego(calibration: Calibration | None) -> np.ndarray:
-    """ego_SE3_up_lidar, or the identity when the log ships no calibration."""
-    if calibration is None or LIDAR not in calibration.ego_SE3_sensor:
+def ego_from_lidar(calibration: Calibration | None) -> np.ndarray:
+    """ego_from_up_lidar, or the identity when the log ships no calibration."""
+    if calibration is None or LIDAR not in calibration.ego_from_sensor:
         return np.eye(4)
-    return calibration.ego_SE3_sensor[LIDAR].copy()
+    return calibration.ego_from_sensor[LIDAR].copy()
 
 
 def sensor_timestamps(folder: Path, suffix: str) -> np.ndarray:
@@ -177,7 +195,7 @@ def pose_frames(log_id: str, poses: Poses, hz: float) -> tuple[list[FrameSpec], 
     used: set[int] = set()  # membership only
     for tick, i, dt in zip(ticks.tolist(), index.tolist(), gap.tolist(), strict=True):
         if dt > POSE_TOLERANCE_NS or i in used:
-            discards.append(Discard(f"{log_id}/{tick}", DISCARD_POSE_GAP))
+            discards.append(Discard(f"{log_id}/{tick}", DiscardReason.POSE_GAP))
             continue
         used.add(i)
         frames.append(FrameSpec(int(poses.timestamps_ns[i]), i, []))
@@ -196,7 +214,7 @@ def sensor_frames(
     if calibration is None:
         raise InputError(log_dir / "calibration", log_id, "calibration folder missing")
     missing = [c for c in RING_CAMERAS if c not in calibration.cameras]
-    missing += [c for c in RING_CAMERAS if c not in calibration.ego_SE3_sensor]
+    missing += [c for c in RING_CAMERAS if c not in calibration.ego_from_sensor]
     if missing:
         raise InputError(log_dir / "calibration", log_id, f"no calibration for {missing}")
     pose_index, pose_gap = nearest(poses.timestamps_ns, sweeps)
@@ -214,10 +232,10 @@ def sensor_frames(
     for k, sweep in enumerate(sweeps.tolist()):
         sample_id = f"{log_id}/{sweep}"
         if pose_gap[k] > POSE_TOLERANCE_NS:
-            discards.append(Discard(sample_id, DISCARD_POSE_GAP))
+            discards.append(Discard(sample_id, DiscardReason.POSE_GAP))
             continue
         if any(ok is None or not ok[k] for _, _, ok in camera_hits):
-            discards.append(Discard(sample_id, DISCARD_MISSING_CAMERA))
+            discards.append(Discard(sample_id, DiscardReason.MISSING_CAMERA))
             continue
         records = []
         for camera, stamps, _ in camera_hits:
@@ -232,7 +250,7 @@ def sensor_frames(
                     width=width,
                     height=height,
                     intrinsics=intrinsics.copy(),
-                    cam2ego=calibration.ego_SE3_sensor[camera].copy(),
+                    cam2ego=calibration.ego_from_sensor[camera].copy(),
                 )
             )
         frames.append(FrameSpec(sweep, int(pose_index[k]), records))

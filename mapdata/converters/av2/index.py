@@ -10,16 +10,28 @@ same segments and share the graph walk.
 from __future__ import annotations
 
 import itertools
+import logging
 from dataclasses import dataclass
 
 import numpy as np
 import shapely
 from shapely import STRtree
 
-from mapdata.converters.av2_dividers import SegmentLinks, divider_paths
-from mapdata.converters.av2_map import LogMap
+from mapdata.converters.av2.dividers import SegmentLinks, divider_paths
+from mapdata.converters.av2.log_map import LogMap
 
+LOGGER = logging.getLogger(__name__)
 SIMPLIFY_TOLERANCE_M = 0.2
+LAYER_NAMES = ("lane_segment", "pedestrian_crossing", "drivable_area")
+
+
+def _invalid_records(log_map: LogMap, layers: np.ndarray, records: np.ndarray) -> list[str]:
+    """`<layer> <id>` of each record whose polygon is invalid (self-crossing, say), in order."""
+    tables = (log_map.lane_segments, log_map.crossings, log_map.drivable_areas)
+    return [
+        f"{LAYER_NAMES[layer]} {tables[layer][record].id}"
+        for layer, record in zip(layers.tolist(), records.tolist(), strict=True)
+    ]
 
 
 def ragged_linestrings(arrays: list[np.ndarray]) -> np.ndarray:
@@ -52,6 +64,7 @@ class LogIndex:
     """A log's valid lane, crossing and drivable-area polygons in one STRtree, plus lane links.
 
     Tree entries are ordered by layer, then map order, so sorted query hits are in map order.
+    Invalid polygons are left out, listed in `invalid` and logged as a warning naming them.
     """
 
     def __init__(self, log_map: LogMap) -> None:
@@ -70,6 +83,15 @@ class LogIndex:
         layer = np.repeat(np.arange(3), [len(g) for g in layers])
         record = np.concatenate([np.arange(len(g)) for g in layers])
         valid = shapely.is_valid(polygons)
+        self.invalid = _invalid_records(log_map, layer[~valid], record[~valid])
+        if self.invalid:
+            LOGGER.warning(
+                "log %s (%s): skipped %d invalid polygons: %s",
+                log_map.log_id,
+                log_map.path,
+                len(self.invalid),
+                ", ".join(self.invalid),
+            )
         self._polygons, self._layer, self._record = polygons[valid], layer[valid], record[valid]
         self._tree = STRtree(self._polygons)
         self._divider_segment = ~np.array([s.is_intersection for s in segments], bool)

@@ -1,0 +1,70 @@
+"""The `prepare_<dataset>` commands, one generic flow over the converter registry.
+
+    prepare_<dataset> <dataset options> --out DIR [ground-truth options] [run options]
+
+Progress on stderr, a one-line summary at the end (with what was left out, counted and named).
+Exit codes: 0 done, 1 a task failed, 2 bad arguments or bad input (a task with bad input is
+reported by name and file; the other tasks are written). Rerunning resumes where a previous
+run stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mapdata.cli.common import add_conversion_options, config_from_args, convert_to_cache
+from mapdata.converters.registry import get_converter
+from mapdata.errors import InputError
+
+
+def build_parser(dataset: str) -> argparse.ArgumentParser:
+    """The options of one dataset's converter, then --out and the shared options."""
+    converter = get_converter(dataset)
+    parser = argparse.ArgumentParser(
+        prog=f"prepare_{dataset}",
+        description=f"{dataset} -> vectorized map GT cache.",
+    )
+    converter.add_arguments(parser)
+    parser.add_argument("--out", required=True, type=Path, help="cache directory")
+    add_conversion_options(parser, default_origin=converter.default_origin)
+    return parser
+
+
+def main(dataset: str, argv: list[str] | None = None) -> int:
+    """Convert one split of `dataset` into the cache at --out; the exit code."""
+    parser = build_parser(dataset)
+    args = parser.parse_args(argv)
+    prog = parser.prog
+
+    def fail(message: str) -> int:
+        print(f"{prog}: {message}", file=sys.stderr)
+        return 2
+
+    if args.workers < 1 or (args.limit is not None and args.limit < 1):
+        return fail("--workers and --limit must be >= 1")
+    try:
+        config = config_from_args(args)
+        converter = get_converter(dataset).from_args(args, config)
+    except ValueError as error:
+        return fail(str(error))
+    try:
+        listing = converter.list_tasks()
+        summary = convert_to_cache(
+            args,
+            config,
+            converter.name,
+            listing.tasks,
+            converter.convert_task,
+            versions=converter.versions(),
+            desc=f"{prog} {args.split}",
+            initializer=converter.worker_init,
+        )
+    except ValueError as error:
+        return fail(str(error))
+    except InputError as error:
+        return fail(f"bad input: {error}")
+    notes = "".join(f", {note}" for note in listing.notes)
+    print(f"{prog}: {summary.line()}{notes}")
+    return summary.exit_code

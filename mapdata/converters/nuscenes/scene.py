@@ -1,0 +1,169 @@
+"""One nuScenes scene to MapSamples: poses, calibrations and cameras per sample, map GT per scene.
+
+GT rules: GT_SPEC "nuScenes rules", applied by `map_index.MapIndex` to all samples of a scene in
+one call. A sample with no map element in its patch is kept with zero instances; a sample
+without the lidar or a camera is a counted discard.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from nuscenes.nuscenes import NuScenes
+
+from mapdata.converters.nuscenes.maps import load_map_index
+from mapdata.converters.nuscenes.tables import pose_matrix
+from mapdata.errors import InputError
+from mapdata.geometry import Frame
+from mapdata.sample import make_sample
+from mapdata.types import CameraRecord, Discard, DiscardReason, GTConfig, MapInstance, MapSample
+
+DATASET = "nuscenes"
+LIDAR = "LIDAR_TOP"
+CAMERAS = (
+    "CAM_FRONT",
+    "CAM_FRONT_RIGHT",
+    "CAM_FRONT_LEFT",
+    "CAM_BACK",
+    "CAM_BACK_LEFT",
+    "CAM_BACK_RIGHT",
+)
+
+
+class SceneReader:
+    """Turns the samples of one scene into MapSamples (or discards), in time order."""
+
+    def __init__(
+        self, nusc: NuScenes, root: str, version: str, split: str, scene_id: str, location: str
+    ) -> None:
+        self.nusc = nusc
+        self.split = split
+        self.scene_id = scene_id
+        self.table_root = Path(root) / version
+        self.location = location
+        self.index = load_map_index(root, location)
+        self._calibrations: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._poses_path = self.table_root / "ego_pose.json"
+
+    def _calibration(self, token: str) -> tuple[np.ndarray, np.ndarray]:
+        """(ego_from_sensor 4x4, intrinsics 3x3 or empty) of a calibrated_sensor, read once."""
+        if token not in self._calibrations:
+            record = self.nusc.get("calibrated_sensor", token)
+            table = self.table_root / "calibrated_sensor.json"
+            intrinsics = np.asarray(record["camera_intrinsic"], dtype=np.float64)
+            if intrinsics.size and intrinsics.shape != (3, 3):
+                raise InputError(table, token, f"camera_intrinsic is not 3x3: {intrinsics.shape}")
+            self._calibrations[token] = (pose_matrix(record, table), intrinsics)
+        return self._calibrations[token]
+
+    def _camera(self, data_token: str) -> CameraRecord:
+        data = self.nusc.get("sample_data", data_token)
+        ego_from_camera, intrinsics = self._calibration(data["calibrated_sensor_token"])
+        if intrinsics.shape != (3, 3):
+            raise InputError(
+                self.table_root / "calibrated_sensor.json",
+                data["calibrated_sensor_token"],
+                f"camera {data['channel']} has no 3x3 camera_intrinsic",
+            )
+        return CameraRecord(
+            name=data["channel"],
+            path=data["filename"],
+            timestamp_ns=int(data["timestamp"]) * 1000,
+            width=int(data["width"]),
+            height=int(data["height"]),
+            intrinsics=intrinsics,
+            cam2ego=ego_from_camera,
+        )
+
+    def _poses(self, token: str) -> tuple[np.ndarray, np.ndarray] | Discard:
+        """(global_from_ego, ego_from_lidar) of a sample, or its discard (a sensor missing)."""
+        sample = self.nusc.get("sample", token)
+        if LIDAR not in sample["data"]:
+            return Discard(token, DiscardReason.MISSING_LIDAR)
+        if any(channel not in sample["data"] for channel in CAMERAS):
+            return Discard(token, DiscardReason.MISSING_CAMERA)
+        lidar = self.nusc.get("sample_data", sample["data"][LIDAR])
+        pose = self.nusc.get("ego_pose", lidar["ego_pose_token"])
+        global_from_ego = pose_matrix(pose, self._poses_path)
+        ego_from_lidar, _ = self._calibration(lidar["calibrated_sensor_token"])
+        return global_from_ego, ego_from_lidar
+
+    def convert(self, tokens: list[str], config: GTConfig) -> list[MapSample | Discard]:
+        """The samples `tokens`, in that order; the map GT of all of them in one index call."""
+        poses = [self._poses(token) for token in tokens]
+        posed = [(t, p) for t, p in zip(tokens, poses, strict=True) if not isinstance(p, Discard)]
+        frames = [Frame.from_pose(g_e, config.origin, e_l) for _, (g_e, e_l) in posed]
+        found = dict(
+            zip([t for t, _ in posed], self.index.instances_many(frames, config.roi), strict=True)
+        )
+        results: list[MapSample | Discard] = []
+        for token, pose in zip(tokens, poses, strict=True):
+            if isinstance(pose, Discard):
+                results.append(pose)
+            else:
+                results.append(self._sample(token, *pose, found[token], config))
+        return results
+
+    def _sample(
+        self,
+        token: str,
+        global_from_ego: np.ndarray,
+        ego_from_lidar: np.ndarray,
+        instances: list[MapInstance],
+        config: GTConfig,
+    ) -> MapSample:
+        sample = self.nusc.get("sample", token)
+        return make_sample(
+            sample_id=token,
+            dataset=DATASET,
+            split=self.split,
+            scene_id=self.scene_id,
+            location=self.location,
+            timestamp_ns=int(sample["timestamp"]) * 1000,
+            ego2global=global_from_ego,
+            lidar2ego=ego_from_lidar,
+            cameras=[self._camera(sample["data"][channel]) for channel in CAMERAS],
+            instances=instances,
+            config=config,
+        )
+
+
+def _sample_tokens(nusc: NuScenes, scene: dict[str, Any]) -> list[str]:
+    tokens = []
+    token = scene["first_sample_token"]
+    while token:
+        tokens.append(token)
+        token = nusc.get("sample", token)["next"]
+    return tokens
+
+
+def convert_scene(
+    nusc: NuScenes,
+    root: str,
+    version: str,
+    split: str,
+    scene_id: str,
+    config: GTConfig,
+    skip_ids: frozenset[str],
+) -> list[MapSample | Discard]:
+    """Samples of one scene sorted by timestamp, except ids in `skip_ids` (already cached).
+
+    The map is loaded (once per process) only if some sample is left to convert.
+    """
+    try:
+        scene = nusc.get("scene", scene_id)
+        location = nusc.get("log", scene["log_token"])["location"]
+        tokens = sorted(
+            (t for t in _sample_tokens(nusc, scene) if t not in skip_ids),
+            key=lambda t: (nusc.get("sample", t)["timestamp"], t),
+        )
+        if not tokens:
+            return []
+        reader = SceneReader(nusc, root, version, split, scene_id, location)
+        return reader.convert(tokens, config)
+    except KeyError as error:
+        raise InputError(
+            Path(root) / version, scene_id, f"a record refers to a missing token {error}"
+        ) from error

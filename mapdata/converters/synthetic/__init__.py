@@ -1,1 +1,0 @@
-"""Writers of small datasets in the official on-disk formats, for tests, benchmarks and the demo."""

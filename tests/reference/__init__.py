@@ -1,0 +1,1 @@
+"""Literal reference implementations of the GT and metric rules, for tests to compare against."""
