@@ -26,6 +26,9 @@ class MapClass(IntEnum):
 CLASS_NAMES: tuple[str, ...] = ("divider", "ped_crossing", "boundary")
 GT_STYLES = ("maptrv2",)
 ORIGINS = ("ego", "lidar")
+# Mask line width bound: MapTR-style masks use 1-5 px; far wider lines blot out the map and
+# rasterize for minutes (1000 px on a 200x100 mask), so a larger value is an argument error.
+MAX_THICKNESS = 50
 ORDERINGS = ("maptr_v2", "full")
 # Value that pads unused orderings; far outside any ROI so it never wins a min.
 PAD_VALUE = -10000.0
@@ -89,8 +92,10 @@ class GTConfig:
                 )
         if isinstance(self.thickness, bool) or not isinstance(self.thickness, int):
             raise ValueError(f"GTConfig.thickness must be an int, got {self.thickness!r}")
-        if self.thickness < 1:
-            raise ValueError(f"GTConfig.thickness must be >= 1, got {self.thickness}")
+        if not 1 <= self.thickness <= MAX_THICKNESS:
+            raise ValueError(
+                f"GTConfig.thickness must be 1..{MAX_THICKNESS} px, got {self.thickness}"
+            )
 
     @property
     def raster_shape(self) -> tuple[int, int, int]:

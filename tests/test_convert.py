@@ -2,76 +2,19 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from mapdata.convert import run_conversion
-from mapdata.errors import InputError
-from mapdata.sample import make_sample
-from mapdata.types import Discard, GTConfig, MapClass, MapInstance, MapSample
-
-
-@dataclass(frozen=True)
-class FakeTask:
-    scene_id: str
-    frames: int
-    fail: str = ""
-
-
-def convert_fake(task: FakeTask, skip_ids: frozenset[str]) -> list[MapSample | Discard]:
-    if task.fail == "input":
-        raise InputError(f"/data/{task.scene_id}/map.json", task.scene_id, "malformed JSON")
-    if task.fail == "bug":
-        raise RuntimeError("boom")
-    out: list[MapSample | Discard] = []
-    for t in range(task.frames):
-        sample_id = f"{task.scene_id}/{t}"
-        if sample_id in skip_ids:
-            continue
-        if t == 3:
-            out.append(Discard(sample_id, "missing_camera"))
-            continue
-        line = MapInstance(MapClass.DIVIDER, np.array([[0.0, float(t)], [10.0, float(t)]]))
-        out.append(
-            make_sample(
-                sample_id=sample_id,
-                dataset="fake",
-                split="val",
-                scene_id=task.scene_id,
-                location="nowhere",
-                timestamp_ns=t,
-                ego2global=np.eye(4),
-                lidar2ego=None,
-                cameras=[],
-                instances=[line],
-                config=GTConfig(),
-            )
-        )
-    return out
-
-
-class ListSink:
-    def __init__(self, done: dict[str, frozenset[str]] | None = None) -> None:
-        self.done = done or {}
-        self.samples: list[MapSample] = []
-        self.discards: list[Discard] = []
-
-    def done_ids_for_scene(self, scene_id: str) -> frozenset[str]:
-        return self.done.get(scene_id, frozenset())
-
-    def add(self, sample: MapSample) -> None:
-        self.samples.append(sample)
-
-    def discard(self, discard: Discard) -> None:
-        self.discards.append(discard)
+from mapdata.run import RunOptions, run_conversion
+from tests.fakes import FakeConverter, FakeTask, ListSink
 
 
 def test_writes_in_scene_then_time_order_and_counts_discards() -> None:
     sink = ListSink()
     tasks = [FakeTask("b", 5), FakeTask("a", 5)]
-    summary = run_conversion(tasks, convert_fake, sink)
+    summary = run_conversion(tasks, FakeConverter(), sink, RunOptions())
     keys = [(s.scene_id, s.timestamp_ns) for s in sink.samples]
     assert keys == sorted(keys) and len(keys) == 8
     assert summary.written == 8 and summary.discarded == {"missing_camera": 2}
@@ -80,17 +23,19 @@ def test_writes_in_scene_then_time_order_and_counts_discards() -> None:
 
 
 def test_resume_passes_cached_ids_and_counts_them() -> None:
-    sink = ListSink({"a": frozenset({"a/0", "a/1"})})
-    summary = run_conversion([FakeTask("a", 5)], convert_fake, sink)
-    assert [s.sample_id for s in sink.samples] == ["a/2", "a/4"]
+    sink = ListSink({"a": frozenset({"a/000", "a/002"})})
+    summary = run_conversion([FakeTask("a", 5)], FakeConverter(), sink, RunOptions())
+    assert [s.sample_id for s in sink.samples] == ["a/003", "a/004"]
     assert summary.already_cached == 2
 
 
 @pytest.mark.parametrize(("fail", "code"), [("input", 2), ("bug", 1)])
-def test_a_failing_task_is_reported_and_the_others_still_land(fail: str, code: int) -> None:
+def test_a_failing_task_is_reported_on_stderr_and_the_others_still_land(
+    fail: str, code: int, capsys: pytest.CaptureFixture[str]
+) -> None:
     sink = ListSink()
-    tasks = [FakeTask("a", 2), FakeTask("b", 2, fail=fail), FakeTask("c", 2)]
-    summary = run_conversion(tasks, convert_fake, sink)
+    tasks = [FakeTask("a", 3), FakeTask("b", 3, fail=fail), FakeTask("c", 3)]
+    summary = run_conversion(tasks, FakeConverter(), sink, RunOptions())
     assert [s.scene_id for s in sink.samples] == ["a", "a", "c", "c"]
     assert len(summary.failures) == 1 and summary.failures[0].scene_id == "b"
     assert summary.exit_code == code
@@ -98,21 +43,48 @@ def test_a_failing_task_is_reported_and_the_others_still_land(fail: str, code: i
         assert "/data/b/map.json [b]: malformed JSON" in summary.failures[0].message
     else:
         assert "RuntimeError: boom" in summary.failures[0].message
+    captured = capsys.readouterr()
+    assert "FAILED b:" in captured.err and "FAILED" not in captured.out
 
 
 def test_limit_stops_after_that_many_new_samples() -> None:
     sink = ListSink()
-    summary = run_conversion([FakeTask("a", 5), FakeTask("b", 5)], convert_fake, sink, limit=3)
+    tasks = [FakeTask("a", 5), FakeTask("b", 5)]
+    summary = run_conversion(tasks, FakeConverter(), sink, RunOptions(limit=3))
     assert summary.written == 3 and len(sink.samples) == 3
 
 
+@pytest.mark.parametrize(
+    ("options", "text"),
+    [
+        ({"workers": 0}, "workers must be >= 1"),
+        ({"limit": 0}, "limit must be >= 1"),
+        ({"executor": "dask"}, "unknown executor 'dask'"),
+    ],
+)
+def test_run_options_refuse_values_that_cannot_run(options: dict, text: str) -> None:
+    with pytest.raises(ValueError, match=text):
+        RunOptions(**options)
+
+
+def test_worker_init_runs_before_the_tasks_in_process(tmp_path: Path) -> None:
+    log = tmp_path / "inits.txt"
+    summary = run_conversion(
+        [FakeTask("a", 3), FakeTask("b", 3)], FakeConverter(str(log)), ListSink(), RunOptions()
+    )
+    assert summary.exit_code == 0 and len(log.read_text().split()) == 1
+
+
 @pytest.mark.slow
-def test_process_pool_gives_the_same_result_as_in_process() -> None:
+def test_process_pool_gives_the_same_result_as_in_process(tmp_path: Path) -> None:
     tasks = [FakeTask(name, 4) for name in "dcba"]
     local, pooled = ListSink(), ListSink()
-    run_conversion(tasks, convert_fake, local, workers=1)
-    summary = run_conversion(tasks, convert_fake, pooled, workers=2)
+    log = tmp_path / "inits.txt"
+    run_conversion(tasks, FakeConverter(), local, RunOptions(workers=1))
+    summary = run_conversion(tasks, FakeConverter(str(log)), pooled, RunOptions(workers=2))
     assert summary.exit_code == 0
+    pids = log.read_text().split()  # worker_init once per worker process, never per task
+    assert len(set(pids)) == len(pids) and 1 <= len(pids) <= 2
     assert [s.sample_id for s in pooled.samples] == [s.sample_id for s in local.samples]
     for a, b in zip(local.samples, pooled.samples, strict=True):
         assert np.array_equal(a.instance_points, b.instance_points)

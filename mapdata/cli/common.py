@@ -1,15 +1,33 @@
-"""Options shared by the converters' command lines, and the GTConfig they describe."""
+"""Options shared by the converters' command lines, their validation, and the run into a cache."""
 
 from __future__ import annotations
 
 import argparse
 import os
-from collections.abc import Callable, Sequence
-from typing import Any
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Protocol
 
 from mapdata.cache.writer import CacheWriter
-from mapdata.convert import ConversionSummary, Result, Task, run_conversion
-from mapdata.types import GTConfig
+from mapdata.run import (
+    ConversionInterrupted,
+    ConversionSummary,
+    RunOptions,
+    Task,
+    TaskConverter,
+    run_conversion,
+)
+from mapdata.types import MAX_THICKNESS, GTConfig
+
+
+class CacheConverter(TaskConverter, Protocol):
+    """What convert_to_cache needs of a dataset converter (mapdata.converters.base's
+    DatasetConverter): a TaskConverter with the manifest's dataset name and devkit versions."""
+
+    name: str
+
+    def versions(self) -> dict[str, str]: ...
 
 
 def parse_roi(text: str) -> tuple[float, float, float, float]:
@@ -32,24 +50,38 @@ def add_conversion_options(parser: argparse.ArgumentParser, default_origin: str)
     """The options every converter CLI shares (DESIGN.md, "Command-line contract")."""
     defaults = GTConfig()
     group = parser.add_argument_group("ground truth")
-    group.add_argument("--num-points", type=int, default=defaults.num_points)
+    group.add_argument(
+        "--num-points", type=int, default=defaults.num_points, help="default: %(default)s"
+    )
     group.add_argument(
         "--roi",
         type=parse_roi,
         default=defaults.roi,
-        help="LENGTHxWIDTH centred on the origin (60x30) or x_min,y_min,x_max,y_max",
+        help="LENGTHxWIDTH centred on the origin (60x30) or x_min,y_min,x_max,y_max "
+        "(default: %(default)s)",
     )
     group.add_argument("--origin", choices=["ego", "lidar"], default=default_origin)
-    group.add_argument("--resolution", type=float, default=defaults.resolution, help="m/px")
-    group.add_argument("--thickness", type=int, default=defaults.thickness, help="px")
+    group.add_argument(
+        "--resolution", type=float, default=defaults.resolution, help="m/px (default: %(default)s)"
+    )
+    group.add_argument(
+        "--thickness",
+        type=int,
+        default=defaults.thickness,
+        help=f"mask line width, 1..{MAX_THICKNESS} px (default: %(default)s)",
+    )
     group.add_argument("--fill-ped-crossing", action="store_true")
     group.add_argument("--merged-mask", action="store_true", help="one merged mask channel")
     group.add_argument("--ordering", choices=["maptr_v2", "full"], default=defaults.ordering)
     run = parser.add_argument_group("run")
-    run.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    run.add_argument(
+        "--workers", type=int, default=os.cpu_count() or 1, help="default: %(default)s"
+    )
     run.add_argument("--limit", type=int, default=None, help="stop after N new samples")
     run.add_argument("--overwrite", action="store_true", help="replace a cache of another config")
-    run.add_argument("--shard-size", type=int, default=2000, help="samples per Parquet shard")
+    run.add_argument(
+        "--shard-size", type=int, default=2000, help="samples per Parquet shard (default: 2000)"
+    )
     run.add_argument("--executor", choices=["local", "ray"], default="local")
     run.add_argument(
         "--ray-address", default=None, help="Ray cluster address (with --executor ray)"
@@ -70,38 +102,74 @@ def config_from_args(args: argparse.Namespace) -> GTConfig:
     )
 
 
+def _out_problem(out: Path) -> str | None:
+    """Why `--out` cannot hold a cache (a file, or a directory this process cannot write),
+    or None. Checks the nearest existing ancestor when the directory does not exist yet."""
+    if out.exists() and not out.is_dir():
+        return f"--out {out} is a file, not a directory"
+    existing = out
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        return f"--out {out}: {existing} is a file, not a directory"
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as error:
+        return f"--out {out}: cannot write in {existing} ({error.strerror or error})"
+    return None
+
+
+def validate_conversion_args(args: argparse.Namespace) -> str | None:
+    """The problem with the shared run options (`--out`, `--workers`, `--limit`,
+    `--shard-size`, `--thickness`), or None; the CLIs exit 2 with it before any work."""
+    if args.workers < 1:
+        return f"--workers must be >= 1, got {args.workers}"
+    if args.limit is not None and args.limit < 1:
+        return f"--limit must be >= 1, got {args.limit}"
+    if args.shard_size < 1:
+        return f"--shard-size must be >= 1, got {args.shard_size}"
+    if not 1 <= args.thickness <= MAX_THICKNESS:
+        return f"--thickness must be 1..{MAX_THICKNESS} px, got {args.thickness}"
+    return _out_problem(Path(args.out))
+
+
+def run_options(args: argparse.Namespace, desc: str) -> RunOptions:
+    """The RunOptions of parsed shared options."""
+    return RunOptions(
+        workers=args.workers,
+        limit=args.limit,
+        desc=desc,
+        executor=args.executor,
+        ray_address=args.ray_address,
+    )
+
+
 def convert_to_cache(
     args: argparse.Namespace,
     config: GTConfig,
-    dataset: str,
+    converter: CacheConverter,
     tasks: Sequence[Task],
-    convert_fn: Callable[[Any, frozenset[str]], list[Result]],
     *,
-    versions: dict[str, str],
-    desc: str,
-    initializer: Callable[..., None] | None = None,
-    initargs: tuple[Any, ...] = (),
+    desc: str | None = None,
 ) -> ConversionSummary:
     """Run a converter's tasks into the cache the shared options describe (out, split,
-    overwrite, shard size, workers, limit, executor); InputError for a refused cache."""
+    overwrite, shard size, workers, limit, executor); InputError for a refused cache.
+
+    Ctrl-C returns the partial summary (`interrupted`, exit code 130) after the workers have
+    stopped and the samples converted so far are saved: a rerun resumes from there.
+    """
     with CacheWriter(
         args.out,
         config,
-        dataset,
+        converter.name,
         args.split,
         overwrite=args.overwrite,
         shard_size=args.shard_size,
-        versions=versions,
+        versions=converter.versions(),
     ) as writer:
-        return run_conversion(
-            tasks,
-            convert_fn,
-            writer,
-            workers=args.workers,
-            desc=desc,
-            limit=args.limit,
-            initializer=initializer,
-            initargs=initargs,
-            executor=args.executor,
-            ray_address=args.ray_address,
-        )
+        options = run_options(args, desc or f"{converter.name} {args.split}")
+        try:
+            return run_conversion(tasks, converter, writer, options)
+        except ConversionInterrupted as interrupt:
+            return interrupt.summary

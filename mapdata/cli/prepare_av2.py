@@ -19,7 +19,13 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
-from mapdata.cli.common import add_conversion_options, config_from_args, convert_to_cache
+from mapdata.cli.common import (
+    add_conversion_options,
+    config_from_args,
+    convert_to_cache,
+    validate_conversion_args,
+)
+from mapdata.cli.function_converter import FunctionConverter
 from mapdata.converters.av2 import DATASET, convert_log, iter_tasks, list_logs
 from mapdata.converters.av2_frames import FRAME_MODES
 from mapdata.errors import InputError
@@ -59,8 +65,11 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.origin != "ego":
         return _fail("AV2 GT is built in the ego frame: --origin must be ego")
-    if args.workers < 1 or not args.hz > 0 or (args.limit is not None and args.limit < 1):
-        return _fail("--workers, --hz and --limit must be positive")
+    if not args.hz > 0:
+        return _fail("--hz must be positive")
+    problem = validate_conversion_args(args)
+    if problem is not None:
+        return _fail(problem)
     try:
         config = config_from_args(args)
     except ValueError as error:
@@ -80,15 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     if not tasks:
         return _fail(f"bad input: no AV2 logs in {listing.split_dir}")
     try:
-        summary = convert_to_cache(
-            args,
-            config,
-            DATASET,
-            tasks,
-            convert_log,
-            versions={"av2": metadata.version("av2")},
-            desc=f"{PROG} {args.split}",
-        )
+        converter = FunctionConverter(DATASET, {"av2": metadata.version("av2")}, convert_log)
+        summary = convert_to_cache(args, config, converter, tasks, desc=f"{PROG} {args.split}")
     except InputError as error:
         return _fail(f"bad input: {error}")
     excluded = f", excluded {len(listing.excluded)} failed-list logs" if listing.excluded else ""

@@ -14,7 +14,13 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
-from mapdata.cli.common import add_conversion_options, config_from_args, convert_to_cache
+from mapdata.cli.common import (
+    add_conversion_options,
+    config_from_args,
+    convert_to_cache,
+    validate_conversion_args,
+)
+from mapdata.cli.function_converter import FunctionConverter
 from mapdata.converters.nuscenes import (
     DATASET,
     SPLITS,
@@ -40,29 +46,27 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    problem = validate_conversion_args(args)
+    if problem is not None:
+        parser.error(problem)
     try:
         config = config_from_args(args)
     except ValueError as error:
         parser.error(str(error))
-    if args.workers < 1 or (args.limit is not None and args.limit < 1):
-        parser.error("--workers and --limit must be >= 1")
     try:
         tasks = iter_tasks(args.root, args.version, args.split, config)
     except (InputError, ValueError) as error:
         print(f"prepare_nuscenes: {error}", file=sys.stderr)
         return 2
     try:
-        summary = convert_to_cache(
-            args,
-            config,
+        converter = FunctionConverter(
             DATASET,
-            tasks,
+            {"nuscenes-devkit": metadata.version("nuscenes-devkit")},
             convert_scene_chunk,
-            versions={"nuscenes-devkit": metadata.version("nuscenes-devkit")},
-            desc=f"nuScenes {args.split}",
-            initializer=preload_devkit,
-            initargs=(str(args.root), args.version),
+            preload_devkit,
+            (str(args.root), args.version),
         )
+        summary = convert_to_cache(args, config, converter, tasks, desc=f"nuScenes {args.split}")
     except InputError as error:
         print(f"prepare_nuscenes: {error}", file=sys.stderr)
         return 2

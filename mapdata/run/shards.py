@@ -10,18 +10,14 @@ after it, and the driver deletes it once no task is running.
 
 from __future__ import annotations
 
-import hashlib
-import pickle
-import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from mapdata.cache.manifest import ShardInfo, shard_file_name
 from mapdata.cache.writer import write_shard
-from mapdata.convert import Result, TaskFailure
 from mapdata.errors import InputError
+from mapdata.run.types import Result, Task, TaskConverter, TaskFailure, failure_of, sample_order
 from mapdata.types import Discard, GTConfig, MapSample
 
 
@@ -51,8 +47,9 @@ class ShardBlock:
 class ShardJob:
     """Everything a worker needs to convert one task and write its shards."""
 
-    convert_fn: Callable[[Any, frozenset[str]], list[Result]]
-    task: Any
+    converter: TaskConverter
+    init_key: str  # equal for jobs whose converter needs the same worker_init
+    task: Task
     skip_ids: frozenset[str]
     block: ShardBlock
     config: GTConfig
@@ -61,8 +58,6 @@ class ShardJob:
     shard_size: int
     row_group_size: int
     max_samples: int | None = None
-    initializer: Callable[..., None] | None = None
-    initargs: tuple[Any, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -76,22 +71,17 @@ class ShardOutcome:
     failure: TaskFailure | None = None
 
 
-# The (initializer, initargs) this worker process last ran, so that a devkit is loaded once per
-# process and again only when a task brings other init arguments.
+# The init_key of the converter this worker process last initialized, so that a devkit is
+# loaded once per process and again only when a task brings another converter.
 _last_init: dict[str, str] = {}
 
 
-def ensure_initialized(initializer: Callable[..., None] | None, initargs: tuple[Any, ...]) -> None:
-    """Run `initializer(*initargs)` unless this process already ran it with these arguments."""
-    if initializer is None:
+def ensure_initialized(converter: TaskConverter, init_key: str) -> None:
+    """Run `converter.worker_init()` unless this process already ran it for `init_key`."""
+    if _last_init.get("key") == init_key:
         return
-    key = hashlib.sha256(
-        pickle.dumps((initializer.__module__, initializer.__qualname__, initargs))
-    ).hexdigest()
-    if _last_init.get("key") == key:
-        return
-    initializer(*initargs)
-    _last_init["key"] = key
+    converter.worker_init()
+    _last_init["key"] = init_key
 
 
 def _checked_samples(job: ShardJob, results: Sequence[Result]) -> list[MapSample]:
@@ -120,7 +110,7 @@ def _checked_samples(job: ShardJob, results: Sequence[Result]) -> list[MapSample
 
 def write_block_shards(job: ShardJob, samples: Sequence[MapSample]) -> list[ShardInfo]:
     """Write `samples` as shards of at most `shard_size` rows under free names of the block."""
-    rows = sorted(samples, key=lambda s: (s.scene_id, int(s.timestamp_ns), s.sample_id))
+    rows = sorted(samples, key=sample_order)
     chunks = [rows[i : i + job.shard_size] for i in range(0, len(rows), job.shard_size)]
     paths = job.block.free_paths(len(chunks))
     if len(chunks) > len(paths):
@@ -145,19 +135,15 @@ def run_shard_job(job: ShardJob) -> ShardOutcome:
     """
     scene_id = job.task.scene_id
     try:
-        ensure_initialized(job.initializer, job.initargs)
-        results = job.convert_fn(job.task, job.skip_ids)
+        ensure_initialized(job.converter, job.init_key)
+        results = job.converter.convert_task(job.task, job.skip_ids)
         samples = _checked_samples(job, results)
         shards = write_block_shards(job, samples)
-    except InputError as error:
-        return ShardOutcome(scene_id, failure=TaskFailure(scene_id, str(error), True))
-    except Exception as error:  # a bug: reported with its traceback, other tasks go on
-        detail = "".join(traceback.format_exception(error)).strip()
-        return ShardOutcome(scene_id, failure=TaskFailure(scene_id, detail, False))
-    written = sorted(samples, key=lambda s: (s.scene_id, int(s.timestamp_ns), s.sample_id))
+    except Exception as error:
+        return ShardOutcome(scene_id, failure=failure_of(scene_id, error))
     return ShardOutcome(
         scene_id,
         shards=shards,
-        sample_ids=[s.sample_id for s in written],
+        sample_ids=[s.sample_id for s in sorted(samples, key=sample_order)],
         discards=[r for r in results if isinstance(r, Discard)],
     )

@@ -10,20 +10,27 @@ first task starts and after the last one ends (docs/ray.md).
 
 from __future__ import annotations
 
+import hashlib
 import os
-import time
-from collections.abc import Callable, Sequence
+import pickle
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Protocol, runtime_checkable
 
-from tqdm import tqdm
-
 from mapdata.cache.manifest import MANIFEST_NAME, Manifest
 from mapdata.cache.writer import remove_unlisted_files
-from mapdata.convert import ConversionSummary, Result, Task, TaskFailure
-from mapdata.executors.shard_tasks import ShardBlock, ShardJob, ShardOutcome, run_shard_job
+from mapdata.run.progress import consume, report
+from mapdata.run.shards import ShardBlock, ShardJob, ShardOutcome, run_shard_job
+from mapdata.run.types import (
+    ConversionSummary,
+    RunOptions,
+    Task,
+    TaskConverter,
+    TaskFailure,
+    tasks_in_order,
+)
 from mapdata.types import Discard, GTConfig
 
 # Shard indices reserved per task: every attempt of a task (retries, a re-run for --limit)
@@ -133,18 +140,18 @@ def _connect(ray: ModuleType, address: str | None, workers: int) -> bool:
 
 
 def _jobs(
-    ordered: Sequence[Task],
-    convert_fn: Callable[[Any, frozenset[str]], list[Result]],
+    ordered: list[Task],
+    converter: TaskConverter,
     writer: ShardSink,
     skips: list[frozenset[str]],
     limit: int | None,
-    initializer: Callable[..., None] | None,
-    initargs: tuple[Any, ...],
 ) -> list[ShardJob]:
     start = writer.manifest.next_shard_index()
+    init_key = hashlib.sha256(pickle.dumps(converter)).hexdigest()
     return [
         ShardJob(
-            convert_fn=convert_fn,
+            converter=converter,
+            init_key=init_key,
             task=task,
             skip_ids=skip,
             block=ShardBlock(str(writer.out_dir), start + k * SHARDS_PER_TASK, SHARDS_PER_TASK),
@@ -154,8 +161,6 @@ def _jobs(
             shard_size=writer.shard_size,
             row_group_size=writer.row_group_size,
             max_samples=limit,
-            initializer=initializer,
-            initargs=initargs,
         )
         for k, (task, skip) in enumerate(zip(ordered, skips, strict=True))
     ]
@@ -172,56 +177,52 @@ def _refuse_duplicates(outcome: ShardOutcome, listed: set[str], out_dir: Path) -
     return ShardOutcome(outcome.scene_id, failure=TaskFailure(outcome.scene_id, message, True))
 
 
+def _outcomes(
+    driver: _Driver, summary: ConversionSummary, listed: set[str], writer: ShardSink
+) -> Iterator[ShardOutcome]:
+    """Outcomes in task order; the task that crosses the limit runs again for exactly what is
+    left (its first attempt's shards stay unlisted and are removed at the end)."""
+    for index, job in enumerate(driver.jobs):
+        outcome = driver.outcome(index)
+        remaining = None if job.max_samples is None else job.max_samples - summary.written
+        if remaining is not None and len(outcome.sample_ids) > remaining:
+            outcome = driver.outcome(index, replace(job, max_samples=remaining))
+        yield _refuse_duplicates(outcome, listed, writer.out_dir)
+
+
 def run_on_ray(
-    tasks: Sequence[Task],
-    convert_fn: Callable[[Any, frozenset[str]], list[Result]],
+    tasks: list[Task],
+    converter: TaskConverter,
     writer: ShardSink,
-    *,
-    workers: int = 1,
-    desc: str = "converting",
-    limit: int | None = None,
-    initializer: Callable[..., None] | None = None,
-    initargs: tuple[Any, ...] = (),
-    ray_address: str | None = None,
-) -> ConversionSummary:
-    """`mapdata.convert.run_conversion` on Ray: same ordering, resume, limit and failure rules.
+    options: RunOptions,
+    summary: ConversionSummary,
+) -> None:
+    """`run_conversion` on Ray: same ordering, resume, limit and failure rules, into `summary`.
 
     `writer` must be the open CacheWriter of the output directory (it holds the directory's
-    lock and the manifest). Without `ray_address` and without an initialized Ray, a local Ray
-    with `workers` CPUs is started for the run and shut down after it.
+    lock and the manifest). Without `options.ray_address` and without an initialized Ray, a
+    local Ray with `options.workers` CPUs is started for the run and shut down after it. On
+    any exit (Ctrl-C included) the unfinished tasks are cancelled and waited for first.
     """
     if not isinstance(writer, ShardSink):
         raise TypeError(
             f"executor 'ray' needs a CacheWriter (tasks write their own shards), got {writer!r}"
         )
     ray = import_ray()
-    start = time.perf_counter()
     writer.flush()
     # Opening the CacheWriter already deleted files its manifest does not list.
     manifest_path = writer.out_dir / MANIFEST_NAME
-    ordered = sorted(tasks, key=lambda t: t.scene_id)
-    summary = ConversionSummary(tasks=len(ordered))
+    ordered = tasks_in_order(tasks)
     skips = [writer.done_ids_for_scene(task.scene_id) for task in ordered]
     summary.already_cached = sum(len(skip) for skip in skips)
     listed: set[str] = set().union(*skips)
-    started = _connect(ray, ray_address, workers)
-    driver = _Driver(ray, _jobs(ordered, convert_fn, writer, skips, limit, initializer, initargs))
-    progress = tqdm(total=len(ordered), desc=desc, unit="task", dynamic_ncols=True)
+    started = _connect(ray, options.ray_address, options.workers)
     finished = False
+    driver = None
     try:
-        for index, job in enumerate(driver.jobs):
-            outcome = driver.outcome(index)
-            remaining = None if limit is None else limit - summary.written
-            if remaining is not None and len(outcome.sample_ids) > remaining:
-                # The task that crosses --limit runs again for exactly what is left; its first
-                # attempt's shards stay unlisted and are removed below.
-                outcome = driver.outcome(index, replace(job, max_samples=remaining))
-            progress.update(1)
-            outcome = _refuse_duplicates(outcome, listed, writer.out_dir)
-            if outcome.failure is not None:
-                summary.failures.append(outcome.failure)
-                tqdm.write(f"FAILED {outcome.scene_id}: {outcome.failure.message}")
-                continue
+        driver = _Driver(ray, _jobs(ordered, converter, writer, skips, options.limit))
+
+        def list_shards(outcome: ShardOutcome) -> None:
             for info in outcome.shards:
                 writer.manifest.add_shard(info)
             for discard in outcome.discards:
@@ -230,17 +231,13 @@ def run_on_ray(
             writer.manifest.save(manifest_path)
             listed.update(outcome.sample_ids)
             summary.written += len(outcome.sample_ids)
-            progress.set_postfix(samples=summary.written)
-            if limit is not None and summary.written >= limit:
-                break
+
+        consume(_outcomes(driver, summary, listed, writer), list_shards, summary, options)
         finished = True
     finally:
-        progress.close()
-        ended = driver.stop()
+        ended = driver is None or driver.stop()
         if finished and ended:
             for name in remove_unlisted_files(writer.out_dir, writer.manifest):
-                tqdm.write(f"removed {name}: written by a failed, killed or superseded attempt")
+                report(f"removed {name}: written by a failed, killed or superseded attempt")
         if started:
             ray.shutdown()
-        summary.seconds = time.perf_counter() - start
-    return summary

@@ -1,0 +1,55 @@
+"""The one progress/summary loop both executors share: count outcomes, report failures on
+stderr, stop at the sample limit."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Iterable
+from typing import Protocol, TypeVar
+
+from tqdm import tqdm
+
+from mapdata.run.types import ConversionSummary, RunOptions, TaskFailure
+
+
+class Outcome(Protocol):
+    """What a finished task reports: its scene and, if it failed, why."""
+
+    @property
+    def scene_id(self) -> str: ...
+
+    @property
+    def failure(self) -> TaskFailure | None: ...
+
+
+OutcomeT = TypeVar("OutcomeT", bound=Outcome)
+
+
+def report(message: str) -> None:
+    """One line on stderr, above the progress bar."""
+    tqdm.write(message, file=sys.stderr)
+
+
+def consume(
+    outcomes: Iterable[OutcomeT],
+    apply: Callable[[OutcomeT], None],
+    summary: ConversionSummary,
+    options: RunOptions,
+) -> None:
+    """Feed each successful outcome, in order, to `apply` (which writes it and counts
+    `summary.written`); record and report failures; stop once `options.limit` samples are
+    written. An exception (Ctrl-C included) ends the loop as it is."""
+    progress = tqdm(total=summary.tasks, desc=options.desc, unit="task", dynamic_ncols=True)
+    try:
+        for outcome in outcomes:
+            progress.update(1)
+            if outcome.failure is not None:
+                summary.failures.append(outcome.failure)
+                report(f"FAILED {outcome.scene_id}: {outcome.failure.message}")
+                continue
+            apply(outcome)
+            progress.set_postfix(samples=summary.written)
+            if options.limit is not None and summary.written >= options.limit:
+                break
+    finally:
+        progress.close()
