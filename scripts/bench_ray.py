@@ -32,9 +32,10 @@ import shapely
 # A loopback-only Ray for a benchmark on one machine (read when ray is imported).
 os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
 
-from mapdata.cache.writer import CacheWriter
 from mapdata.convert import run_conversion
 from mapdata.executors.ray_executor import import_ray
+
+from mapdata.cache.writer import CacheWriter
 from mapdata.sample import make_sample
 from mapdata.types import Discard, GTConfig, MapClass, MapInstance, MapSample
 

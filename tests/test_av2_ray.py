@@ -15,9 +15,9 @@ pytest.importorskip("ray", reason="ray is not installed (pip install 'mapdata[ra
 
 from mapdata.cache.reader import MapCache
 from mapdata.converters.synthetic.av2 import SyntheticAv2Log, write_av2_log
+from tests.conftest import REPO_ROOT
 
 pytestmark = [pytest.mark.ray, pytest.mark.slow]
-REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_ray_and_local_runs_write_the_same_samples(tmp_path: Path) -> None:

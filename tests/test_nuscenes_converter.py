@@ -6,13 +6,14 @@ import json
 import math
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 import shapely
 from nuscenes.map_expansion.map_api import NuScenesMap
 
-from mapdata.convert import run_conversion
+from mapdata.cli.function_converter import FunctionConverter
 from mapdata.converters import nuscenes as converter
 from mapdata.converters.nuscenes import (
     CAMERAS,
@@ -27,6 +28,7 @@ from mapdata.converters.synthetic.nuscenes_map import TokenSource, build_map_jso
 from mapdata.converters.synthetic.nuscenes_roads import RoadNetwork
 from mapdata.errors import InputError
 from mapdata.geometry import Frame
+from mapdata.run import RunOptions, run_conversion
 from mapdata.types import Discard, GTConfig, MapClass, MapSample
 
 ROI = (-30.0, -15.0, 30.0, 15.0)
@@ -208,6 +210,10 @@ class _MemorySink:
         self.discards.append(discard)
 
 
+def _converter(initializer: Any = None, initargs: tuple[Any, ...] = ()) -> FunctionConverter:
+    return FunctionConverter(converter.DATASET, {}, convert_scene_chunk, initializer, initargs)
+
+
 def _small(root: Path, num_scenes: int = 2) -> Path:
     """Scenes 0, 1 (mini_train, mini_val) in singapore-onenorth, 2, 3 in boston-seaport."""
     write_nuscenes(
@@ -235,7 +241,7 @@ def test_missing_or_old_map_fails_its_scenes_only(tmp_path: Path) -> None:
     (root / "maps" / "expansion" / "boston-seaport.json").unlink()
     tasks = iter_tasks(root, "v1.0-mini", "mini_train", GTConfig())
     sink = _MemorySink()
-    summary = run_conversion(tasks, convert_scene_chunk, sink, workers=1)
+    summary = run_conversion(tasks, _converter(), sink, RunOptions(workers=1))
     (failure,) = summary.failures
     assert failure.bad_input and "boston-seaport.json" in failure.message
     assert "missing map-expansion JSON" in failure.message
@@ -268,7 +274,7 @@ def test_empty_patch_is_a_counted_discard(tmp_path: Path) -> None:
     poses_path.write_text(json.dumps(poses))
     tasks = iter_tasks(root, "v1.0-mini", "mini_train", GTConfig())
     sink = _MemorySink()
-    summary = run_conversion(tasks, convert_scene_chunk, sink, workers=1)
+    summary = run_conversion(tasks, _converter(), sink, RunOptions(workers=1))
     assert summary.discarded == Counter({EMPTY_PATCH: 1})
     assert summary.written == 2 and summary.exit_code == 0
     assert converter.DATASET == sink.samples[0].dataset == "nuscenes"
@@ -283,10 +289,9 @@ def test_tables_the_devkit_cannot_load_fail_every_task_once(tmp_path: Path) -> N
     tasks = iter_tasks(root, "v1.0-mini", "mini_train", GTConfig())
     summary = run_conversion(
         tasks,
-        convert_scene_chunk,
+        _converter(converter.preload_devkit, (str(root), "v1.0-mini")),
         _MemorySink(),
-        initializer=converter.preload_devkit,
-        initargs=(str(root), "v1.0-mini"),
+        RunOptions(),
     )
     (failure,) = summary.failures
     assert failure.bad_input and "nuscenes-devkit cannot load these tables" in failure.message

@@ -13,7 +13,12 @@ import pytest
 from mapdata.cache.reader import MapCache
 from mapdata.cli.prepare_nuscenes import main
 from mapdata.converters.synthetic.nuscenes import write_nuscenes
-from tests.test_nuscenes_cli import REPO_ROOT, _args
+from tests.conftest import REPO_ROOT
+
+
+def _args(root: Path, out: Path) -> list[str]:
+    version = ["--version", "v1.0-mini", "--split", "mini_train", "--workers", "1"]
+    return ["--root", str(root), "--out", str(out), *version]
 
 
 @pytest.fixture(scope="module")

@@ -8,17 +8,12 @@ from pathlib import Path
 import pytest
 
 from mapdata.cache.writer import CacheWriter
-from mapdata.convert import run_conversion
-from mapdata.executors.ray_executor import _Driver
-from mapdata.types import Discard, GTConfig, MapSample
+from mapdata.run import RunOptions, run_conversion
+from mapdata.run.ray import _Driver
+from mapdata.types import GTConfig
+from tests.fakes import FakeConverter, FakeTask, ListSink
 
-
-class Scene:
-    scene_id = "s"
-
-
-def convert_nothing(task: Scene, skip_ids: frozenset[str]) -> list[MapSample | Discard]:
-    return []
+RAY = RunOptions(executor="ray")
 
 
 def test_without_ray_the_error_says_how_to_install_it(
@@ -29,28 +24,12 @@ def test_without_ray_the_error_says_how_to_install_it(
         CacheWriter(tmp_path, GTConfig(), "fake", "val") as writer,
         pytest.raises(ImportError, match=r"pip install 'mapdata\[ray\]'"),
     ):
-        run_conversion([Scene()], convert_nothing, writer, executor="ray")
+        run_conversion([FakeTask("s", 1)], FakeConverter(), writer, RAY)
 
 
 def test_ray_needs_a_cache_writer_because_tasks_write_their_own_shards() -> None:
-    class ListSink:
-        def done_ids_for_scene(self, scene_id: str) -> frozenset[str]:
-            return frozenset()
-
-        def add(self, sample: MapSample) -> None: ...
-
-        def discard(self, discard: Discard) -> None: ...
-
     with pytest.raises(TypeError, match="needs a CacheWriter"):
-        run_conversion([Scene()], convert_nothing, ListSink(), executor="ray")
-
-
-def test_an_unknown_executor_is_refused(tmp_path: Path) -> None:
-    with (
-        CacheWriter(tmp_path, GTConfig(), "fake", "val") as writer,
-        pytest.raises(ValueError, match="unknown executor 'dask'"),
-    ):
-        run_conversion([Scene()], convert_nothing, writer, executor="dask")
+        run_conversion([FakeTask("s", 1)], FakeConverter(), ListSink(), RAY)
 
 
 class RecordingRay:

@@ -8,10 +8,8 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,104 +24,18 @@ from mapdata.cache.manifest import MANIFEST_NAME, shard_file_name  # noqa: E402
 from mapdata.cache.reader import MapCache  # noqa: E402
 from mapdata.cache.verify import verify_cache  # noqa: E402
 from mapdata.cache.writer import CacheWriter  # noqa: E402
-from mapdata.convert import ConversionSummary, run_conversion  # noqa: E402
-from mapdata.errors import InputError  # noqa: E402
-from mapdata.executors import ray_executor  # noqa: E402
-from mapdata.executors.ray_executor import SHARDS_PER_TASK  # noqa: E402
-from mapdata.sample import make_sample  # noqa: E402
-from mapdata.types import Discard, GTConfig, MapClass, MapInstance, MapSample  # noqa: E402
+from mapdata.cli.function_converter import FunctionConverter  # noqa: E402
+from mapdata.run import ConversionSummary, RunOptions, run_conversion  # noqa: E402
+from mapdata.run import ray as ray_executor  # noqa: E402
+from mapdata.run.ray import SHARDS_PER_TASK  # noqa: E402
+from mapdata.types import GTConfig, MapSample  # noqa: E402
+from tests.conftest import REPO_ROOT  # noqa: E402
+from tests.fakes import CONFIG, FakeConverter, FakeTask, expected_samples  # noqa: E402
 
 pytestmark = [pytest.mark.ray, pytest.mark.slow]
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-# Ray workers import this module to unpickle the fake converter.
-WORKER_PATH = os.pathsep.join([str(REPO_ROOT), str(REPO_ROOT / "tests")])
-CONFIG = GTConfig()
-
-
-@dataclass(frozen=True)
-class FakeTask:
-    """A scene of `frames` frames. `kill_marker`: on the first attempt only, the worker process
-    dies (os._exit) as soon as the shard `watch` appears, i.e. after writing a shard and before
-    returning. `gate`: block until that file exists (a task still running when its driver dies).
-    """
-
-    scene_id: str
-    frames: int
-    fail: str = ""
-    kill_marker: str = ""
-    watch: str = ""
-    gate: str = ""
-    id_prefix: str = ""  # sample ids as if from another scene (a converter bug)
-
-
-def _die_when_published(shard: Path, marker: Path) -> None:
-    deadline = time.monotonic() + 60
-    while not shard.exists() and time.monotonic() < deadline:
-        time.sleep(0.0005)
-    marker.write_text("killed")
-    os._exit(1)
-
-
-def _wait_for_gate(gate: Path) -> None:
-    deadline = time.monotonic() + 30
-    while not gate.exists():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"gate {gate} never opened")
-        time.sleep(0.05)
-
-
-def convert_fake(task: FakeTask, skip_ids: frozenset[str]) -> list[MapSample | Discard]:
-    """Frames in time order, frame 1 discarded; a few instances that differ per frame."""
-    if task.fail == "input":
-        raise InputError(f"/data/{task.scene_id}/map.json", task.scene_id, "malformed JSON")
-    if task.fail == "die":
-        os._exit(1)  # every attempt: the task is lost once Ray's retries are spent
-    if task.gate:
-        _wait_for_gate(Path(task.gate))
-    if task.kill_marker:
-        try:
-            marker = Path(task.kill_marker)
-            marker.touch(exist_ok=False)
-        except FileExistsError:
-            pass  # a retry: behave
-        else:
-            watched = marker.parent / task.watch
-            threading.Thread(target=_die_when_published, args=(watched, marker)).start()
-    out: list[MapSample | Discard] = []
-    for t in range(task.frames):
-        sample_id = f"{task.id_prefix or task.scene_id}/{t:03d}"
-        if sample_id in skip_ids:
-            continue
-        if t == 1:
-            out.append(Discard(sample_id, "missing_camera"))
-            continue
-        offset = float(sum(map(ord, task.scene_id)) % 7)
-        lines = [
-            MapInstance(MapClass.DIVIDER, np.array([[-20.0, t - 5.0], [20.0, offset - t]])),
-            MapInstance(
-                MapClass.PED_CROSSING,
-                np.array([[0, 0], [4, 0], [4, 3 + t % 4], [0, 3], [0, 0]], dtype=float),
-                closed=True,
-            ),
-            MapInstance(MapClass.BOUNDARY, np.array([[-30.0, 14.0], [offset, 2.0], [30.0, 9]])),
-        ]
-        out.append(
-            make_sample(
-                sample_id=sample_id,
-                dataset="fake",
-                split="val",
-                scene_id=task.scene_id,
-                location="nowhere",
-                timestamp_ns=1_000_000 * t + 7,
-                ego2global=np.eye(4) + t,
-                lidar2ego=None,
-                cameras=[],
-                instances=lines[: 1 + t % 3],
-                config=CONFIG,
-            )
-        )
-    return out
+# Ray workers import tests.fakes to unpickle the fake converter.
+WORKER_PATH = str(REPO_ROOT)
 
 
 @pytest.fixture(scope="module")
@@ -147,13 +59,7 @@ def ray_address() -> Iterator[str]:
 
 def convert_into(out: Path, tasks: list[FakeTask], executor: str) -> ConversionSummary:
     with CacheWriter(out, CONFIG, "fake", "val", shard_size=4) as writer:
-        return run_conversion(tasks, convert_fake, writer, executor=executor)
-
-
-def expected_samples(tasks: list[FakeTask]) -> list[MapSample]:
-    plain = [FakeTask(t.scene_id, t.frames, t.fail) for t in tasks if t.fail != "input"]
-    samples = [r for t in plain for r in convert_fake(t, frozenset()) if isinstance(r, MapSample)]
-    return sorted(samples, key=lambda s: (s.scene_id, s.timestamp_ns))
+        return run_conversion(tasks, FakeConverter(), writer, RunOptions(executor=executor))
 
 
 def assert_same_samples(cache_dir: Path, expected: list[MapSample]) -> None:
@@ -260,42 +166,22 @@ def test_the_av2_converter_on_ray_writes_what_it_writes_locally(
     av2 = pytest.importorskip("mapdata.converters.av2", reason="the AV2 converter is not here")
     config = GTConfig()
     logs = av2.iter_tasks(av2_sensor_val.parent, "val", config=config, frames="poses", hz=1.0)[:2]
+    converter = FunctionConverter(av2.DATASET, {}, av2.convert_log)
     summaries = {}
     for executor in ("local", "ray"):
         with CacheWriter(tmp_path / executor, config, av2.DATASET, "val") as writer:
-            summaries[executor] = run_conversion(logs, av2.convert_log, writer, executor=executor)
+            options = RunOptions(executor=executor)
+            summaries[executor] = run_conversion(logs, converter, writer, options)
     assert summaries["ray"].exit_code == summaries["local"].exit_code == 0
     assert summaries["ray"].written == summaries["local"].written > 0
     assert_same_samples(tmp_path / "ray", list(MapCache(tmp_path / "local", with_mask=True)))
 
 
-# Set by the initializer in each worker process, as a converter keeps its loaded devkit.
-WORKER_STATE: dict[str, str] = {}
-
-
-def init_worker(log_dir: str) -> None:
-    WORKER_STATE["log_dir"] = log_dir
-    with open(Path(log_dir) / "inits.txt", "a", encoding="utf-8") as log:
-        log.write(f"{os.getpid()}\n")
-
-
-def convert_with_state(task: FakeTask, skip_ids: frozenset[str]) -> list[MapSample | Discard]:
-    if "log_dir" not in WORKER_STATE:
-        raise RuntimeError("the initializer did not run in this worker process")
-    return convert_fake(task, skip_ids)
-
-
-def test_the_initializer_runs_once_in_each_worker_process(tmp_path: Path, ray_address: str) -> None:
+def test_worker_init_runs_once_in_each_worker_process(tmp_path: Path, ray_address: str) -> None:
     tasks = [FakeTask(name, 3) for name in "abcdef"]
+    converter = FakeConverter(str(tmp_path / "inits.txt"))
     with CacheWriter(tmp_path / "cache", CONFIG, "fake", "val", shard_size=4) as writer:
-        summary = run_conversion(
-            tasks,
-            convert_with_state,
-            writer,
-            executor="ray",
-            initializer=init_worker,
-            initargs=(str(tmp_path),),
-        )
+        summary = run_conversion(tasks, converter, writer, RunOptions(executor="ray"))
     assert summary.exit_code == 0 and summary.written == 12
     pids = (tmp_path / "inits.txt").read_text().split()
     # Once per process (never twice in one), not once per task: 2 CPUs reuse their workers.
@@ -306,14 +192,14 @@ DRIVER = """
 import sys
 import ray
 from mapdata.cache.writer import CacheWriter
-from mapdata.convert import run_conversion
-from test_ray_executor import CONFIG, FakeTask, convert_fake
+from mapdata.run import RunOptions, run_conversion
+from tests.fakes import CONFIG, FakeConverter, FakeTask
 
 out, gate, address = sys.argv[1:]
 ray.init(address=address)
 tasks = [FakeTask("a", 4), FakeTask("b", 5), FakeTask("z", 4, gate=gate)]
 with CacheWriter(out, CONFIG, "fake", "val", shard_size=4) as writer:
-    run_conversion(tasks, convert_fake, writer, executor="ray")
+    run_conversion(tasks, FakeConverter(), writer, RunOptions(executor="ray"))
 """
 
 
@@ -352,9 +238,8 @@ def test_limit_writes_exactly_as_many_samples_as_a_local_run(
     summaries = {}
     for executor in ("local", "ray"):
         with CacheWriter(tmp_path / executor, CONFIG, "fake", "val", shard_size=4) as writer:
-            summaries[executor] = run_conversion(
-                tasks, convert_fake, writer, executor=executor, limit=6
-            )
+            options = RunOptions(executor=executor, limit=6)
+            summaries[executor] = run_conversion(tasks, FakeConverter(), writer, options)
     assert summaries["ray"].written == summaries["local"].written == 6
     assert summaries["ray"].discarded == summaries["local"].discarded
     ids = MapCache(tmp_path / "ray").sample_ids
