@@ -1,10 +1,11 @@
 """Run every `scripts/bench_*.py` benchmark and collect their tables in one Markdown file.
 
-Each script runs as a subprocess (with this repository on PYTHONPATH) on a quick setting by
-default: `--quick` where a script offers it, else smaller values for the size options it lists
-in its `--help` (`--full` keeps each script's own defaults). A script that is missing is
-reported and skipped; one that fails is reported with the end of its stderr, and the run exits
-1. The file starts with the machine the numbers came from.
+Each script runs as a subprocess (with this repository on PYTHONPATH) with the arguments it
+declares (scripts/benchlib.py): its `QUICK_ARGS` by default (`--full` keeps each script's own
+defaults) and its `REPORT_ARGS` always, both read from the script's source without running it.
+A script that declares no QUICK_ARGS runs at its defaults, with a note. A script that is missing
+is reported and skipped; one that fails is reported with the end of its stderr, and the run
+exits 1. The file starts with the machine the numbers came from.
 
     python scripts/bench_all.py [--out docs/benchmarks.md] [--full] [--only core eval ...]
 """
@@ -12,11 +13,11 @@ reported and skipped; one that fails is reported with the end of its stderr, and
 from __future__ import annotations
 
 import argparse
+import ast
 import datetime as dt
 import importlib.metadata
 import os
 import platform
-import re
 import subprocess
 import sys
 import tempfile
@@ -29,19 +30,7 @@ from tqdm import tqdm
 ROOT = Path(__file__).resolve().parent.parent
 # The project's benchmarks in the order they appear; any other bench_*.py found follows.
 KNOWN = ("core", "cache", "av2", "nuscenes", "eval")
-# Quick values for size options, passed only to a script whose --help lists the option.
-QUICK_VALUES: dict[str, str] = {
-    "--samples": "60",
-    "--num-samples": "1000",
-    "--frames": "600",
-    "--reference-frames": "30",
-    "--logs": "1",
-    "--scenes": "2",
-    "--pool": "200",
-    "--random-accesses": "200",
-    "--repeats": "3",
-}
-FLAGS = ("--markdown",)  # passed whenever offered: ask for the Markdown table
+DECLARATIONS = ("QUICK_ARGS", "REPORT_ARGS")
 PACKAGES = ("numpy", "shapely", "torch", "pyarrow", "opencv-python-headless", "scipy")
 STDERR_TAIL = 20  # lines of a failed script's stderr quoted in the report
 
@@ -55,28 +44,35 @@ class Outcome:
     seconds: float
     stdout: str
     stderr: str
+    note: str = ""
 
 
-def options_in_help(help_text: str) -> list[str]:
-    """The long options a script's --help lists, in order of first mention."""
-    seen: list[str] = []
-    for option in re.findall(r"(?<![\w-])(--[a-z][a-z0-9-]*)", help_text):
-        if option not in seen:
-            seen.append(option)
-    return seen
+def declared_args(script: Path) -> dict[str, tuple[str, ...]]:
+    """The script's module-level literal `QUICK_ARGS` and `REPORT_ARGS` (benchlib's
+    convention), read with ast: a benchmark is not imported (nor run) to learn them."""
+    tree = ast.parse(script.read_text(encoding="utf-8"), str(script))
+    found: dict[str, tuple[str, ...]] = {}
+    for node in tree.body:
+        if isinstance(node, ast.Assign):
+            targets, value = node.targets, node.value
+        elif isinstance(node, ast.AnnAssign) and node.value is not None:
+            targets, value = [node.target], node.value
+        else:
+            continue
+        for target in targets:
+            if isinstance(target, ast.Name) and target.id in DECLARATIONS:
+                found[target.id] = tuple(str(v) for v in ast.literal_eval(value))
+    return found
 
 
-def quick_args(options: list[str], full: bool) -> list[str]:
-    """Arguments for a quick (or, with `full`, a default-sized) run of a script."""
-    args = [flag for flag in FLAGS if flag in options]
-    if full:
-        return args
-    if "--quick" in options:
-        return ["--quick", *args]
-    for option in options:
-        if option in QUICK_VALUES:
-            args += [option, QUICK_VALUES[option]]
-    return args
+def script_args(script: Path, full: bool) -> tuple[list[str], str]:
+    """Arguments for a quick (or, with `full`, a default-sized) run of a script, and a note
+    for the report when the script declares no quick arguments."""
+    declared = declared_args(script)
+    quick = declared.get("QUICK_ARGS")
+    args = [] if full or quick is None else list(quick)
+    note = "" if full or quick is not None else "declares no QUICK_ARGS: ran at its defaults"
+    return [*args, *declared.get("REPORT_ARGS", ())], note
 
 
 def script_env() -> dict[str, str]:
@@ -93,15 +89,7 @@ def shown(path: Path) -> str:
 
 def run_script(name: str, script: Path, full: bool, timeout: float) -> Outcome:
     env = script_env()
-    probe = subprocess.run(
-        [sys.executable, str(script), "--help"],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=timeout,
-        check=False,
-    )
-    args = quick_args(options_in_help(probe.stdout), full) if probe.returncode == 0 else []
+    args, args_note = script_args(script, full)
     command = [sys.executable, str(script), *args]
     start = time.perf_counter()
     # Output goes to files, not pipes: daemons a script starts (Ray's) inherit its descriptors
@@ -120,7 +108,7 @@ def run_script(name: str, script: Path, full: bool, timeout: float) -> Outcome:
         stdout, stderr = _text(out.read()), _text(err.read()) + note
     seconds = time.perf_counter() - start
     shown_command = ["python", shown(script), *args]
-    return Outcome(name, script, shown_command, returncode, seconds, stdout, stderr)
+    return Outcome(name, script, shown_command, returncode, seconds, stdout, stderr, args_note)
 
 
 def _text(output: bytes | str | None) -> str:
@@ -217,6 +205,8 @@ def report(outcomes: list[Outcome], full: bool) -> str:
             lines += [title, "", "Not present in this checkout: skipped.", ""]
             continue
         lines += [title, "", f"`{' '.join(outcome.command)}` — {outcome.seconds:.1f} s", ""]
+        if outcome.note:
+            lines += [f"Note: {outcome.note}.", ""]
         if outcome.returncode != 0:
             tail = "\n".join(outcome.stderr.strip().splitlines()[-STDERR_TAIL:])
             lines += [

@@ -1,7 +1,7 @@
 """Benchmark the AV2 converter against the literal reference, on one worker, in one run.
 
     PYTHONPATH=. python scripts/bench_av2.py [--root ../shared/fixtures/av2/sensor/val]
-        [--rounds 5] [--reference-stride 4] [--json OUT]
+        [--rounds 5] [--reference-stride 4] [--json OUT] [--quick]
 
 Frames come from the logs' poses at 10 Hz (the fixtures have no sensor files). Three timings,
 each the median over interleaved rounds of CPU seconds of this process (one thread, so other
@@ -20,15 +20,14 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one worker = one thread, before numpy loads
 
-import argparse
 import json
 import statistics
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from benchlib import bench_parser, parse_args, run, timed
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO_ROOT / "tests"))
@@ -43,6 +42,7 @@ from mapdata.sample import make_sample  # noqa: E402
 from mapdata.types import GTConfig  # noqa: E402
 
 Log = tuple[LogMap, list[np.ndarray]]
+QUICK_ARGS = ("--rounds", "3")
 
 
 def load_logs(root: Path, hz: float) -> list[Log]:
@@ -92,12 +92,6 @@ def reference(logs: list[Log], config: GTConfig, stride: int) -> int:
     return count
 
 
-def cpu_and_wall(run: Callable[[], int]) -> tuple[int, float, float]:
-    c0, w0 = time.process_time(), time.perf_counter()
-    frames = run()
-    return frames, time.process_time() - c0, time.perf_counter() - w0
-
-
 def summarize(frames: int, cpu: list[float], wall: list[float]) -> dict[str, float]:
     cpu_s, wall_s = statistics.median(cpu), statistics.median(wall)
     return {
@@ -110,14 +104,14 @@ def summarize(frames: int, cpu: list[float], wall: list[float]) -> dict[str, flo
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = bench_parser(__doc__, QUICK_ARGS)
     default_root = REPO_ROOT.parent / "shared" / "fixtures" / "av2" / "sensor" / "val"
     parser.add_argument("--root", type=Path, default=default_root, help="folder of AV2 logs")
     parser.add_argument("--hz", type=float, default=10.0)
     parser.add_argument("--rounds", type=int, default=5, help="interleaved repeats")
     parser.add_argument("--reference-stride", type=int, default=4)
     parser.add_argument("--json", type=Path, default=None)
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv, QUICK_ARGS)
     if not args.root.is_dir():
         print(f"no AV2 logs at {args.root}", file=sys.stderr)
         return 2
@@ -134,8 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     ratios = []
     for _ in range(args.rounds):
         rates = {}
-        for name, run in runs.items():
-            frames, cpu, wall = cpu_and_wall(run)
+        for name, path in runs.items():
+            one = timed(path)
+            frames, cpu, wall = one.result, one.cpu, one.wall
             times[name] = (frames, [*times[name][1], cpu], [*times[name][2], wall])
             rates[name] = frames / cpu
         ratios.append(rates["fast GT"] / rates["reference"])
@@ -160,4 +155,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run(main)

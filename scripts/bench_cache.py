@@ -17,14 +17,13 @@ import json
 import os
 import pickle
 import shutil
-import statistics
 import sys
 import tempfile
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import benchlib
 import numpy as np
 import torch
 from torch.utils.data import DataLoader
@@ -34,6 +33,17 @@ from mapdata.cache.synthetic import jittered_samples, synthetic_samples
 from mapdata.cache.torch import MapDataset, collate_samples
 from mapdata.cache.writer import DEFAULT_ROW_GROUP_SIZE, CacheWriter
 from mapdata.types import GTConfig, MapSample
+
+QUICK_ARGS = (
+    "--num-samples",
+    "1000",
+    "--pool",
+    "200",
+    "--random-accesses",
+    "200",
+    "--repeats",
+    "3",
+)
 
 
 def as_info_dict(sample: MapSample) -> dict[str, Any]:
@@ -61,10 +71,9 @@ def as_info_dict(sample: MapSample) -> dict[str, Any]:
     }
 
 
-def timed(function: Callable[[], Any]) -> tuple[float, Any]:
-    start = time.perf_counter()
-    result = function()
-    return time.perf_counter() - start, result
+def wall_and_result(function: Callable[[], Any]) -> tuple[float, Any]:
+    one = benchlib.timed(function)
+    return one.wall, one.result
 
 
 # Wall-clock and CPU seconds of every measurement (a shared, loaded machine inflates wall
@@ -73,14 +82,11 @@ CPU_SECONDS: dict[str, float] = {}
 
 
 def median_seconds(function: Callable[[], Any], repeats: int, name: str = "") -> float:
-    walls, cpus = [], []
-    for _ in range(repeats):
-        cpu = time.process_time()
-        walls.append(timed(function)[0])
-        cpus.append(time.process_time() - cpu)
+    """Median wall seconds of `repeats` calls; their median CPU seconds go to CPU_SECONDS."""
+    timing = benchlib.medians(function, repeats)
     if name:
-        CPU_SECONDS[name] = statistics.median(cpus)
-    return statistics.median(walls)
+        CPU_SECONDS[name] = timing.cpu
+    return timing.wall
 
 
 def shard_bytes(directory: Path) -> int:
@@ -90,7 +96,7 @@ def shard_bytes(directory: Path) -> int:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     config = GTConfig()
     rng = np.random.default_rng(args.seed)
-    gen_seconds, pool = timed(
+    gen_seconds, pool = wall_and_result(
         lambda: synthetic_samples(args.pool, config, seed=args.seed, with_z=not args.flat)
     )
     samples = jittered_samples(pool, args.num_samples, seed=args.seed)
@@ -167,7 +173,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             return sum(len(batch["sample_id"]) for batch in loader(shuffle))
 
         # The first batch of a process also loads (or compiles) the ring-rotation kernel.
-        results["first_batch_seconds"] = timed(lambda: next(iter(loader(False))))[0]
+        results["first_batch_seconds"] = wall_and_result(lambda: next(iter(loader(False))))[0]
         results["collated_samples_per_s"] = n / median_seconds(
             lambda: load_all(False), args.repeats, "collated"
         )
@@ -216,10 +222,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             cache = MapCache(cache_dir, with_mask=with_mask)
             latencies, cpu_latencies = [], []
             for index in rng.integers(0, n, args.random_accesses):
-                start, cpu = time.perf_counter(), time.process_time()
-                cache[int(index)]
-                latencies.append(time.perf_counter() - start)
-                cpu_latencies.append(time.process_time() - cpu)
+                one = benchlib.timed(lambda c=cache, i=int(index): c[i])
+                latencies.append(one.wall)
+                cpu_latencies.append(one.cpu)
             key = "random_access_ms" + ("_with_mask" if with_mask else "")
             results[key] = {
                 "p50": float(np.percentile(latencies, 50) * 1e3),
@@ -288,7 +293,7 @@ def report(results: dict[str, Any]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = benchlib.bench_parser(__doc__, QUICK_ARGS)
     parser.add_argument("--num-samples", type=int, default=2000)
     parser.add_argument("--pool", type=int, default=500, help="distinct generated samples")
     parser.add_argument("--repeats", type=int, default=3)
@@ -302,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--tmp", default=os.environ.get("TMPDIR"), help="scratch directory")
     parser.add_argument("--json", type=Path, help="also write the results here")
-    args = parser.parse_args(argv)
+    args = benchlib.parse_args(parser, argv, QUICK_ARGS)
     results = run(args)
     report(results)
     if args.json:
@@ -311,4 +316,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    benchlib.run(main)

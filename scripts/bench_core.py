@@ -5,19 +5,17 @@ crossings). Medians over repeats; the baseline runs in the same process on the s
 Times are this process's CPU time on one core (OpenCV and BLAS limited to one thread), so a
 busy machine does not distort them.
 
-    OMP_NUM_THREADS=1 python scripts/bench_core.py [--samples 300] [--repeats 5]
+    OMP_NUM_THREADS=1 python scripts/bench_core.py [--samples 300] [--repeats 5] [--quick]
 """
 
 from __future__ import annotations
 
-import argparse
-import statistics
-import time
 from collections.abc import Callable
 
 import cv2
 import numpy as np
 import shapely
+from benchlib import bench_parser, medians, parse_args, run
 
 from mapdata.permute import permute
 from mapdata.raster import rasterize
@@ -25,6 +23,7 @@ from mapdata.resample import resample
 from mapdata.types import GTConfig
 
 Sample = tuple[list[np.ndarray], np.ndarray, np.ndarray]
+QUICK_ARGS = ("--samples", "60", "--repeats", "3")
 
 
 def make_samples(count: int, seed: int = 0) -> list[Sample]:
@@ -62,21 +61,11 @@ def baseline_resample(lines: list[np.ndarray], num_points: int) -> np.ndarray:
     return np.stack(out)
 
 
-def median_seconds(fn: Callable[[], object], repeats: int) -> float:
-    """Median CPU seconds of `repeats` calls."""
-    times = []
-    for _ in range(repeats):
-        start = time.process_time()
-        fn()
-        times.append(time.process_time() - start)
-    return statistics.median(times)
-
-
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> int:
+    parser = bench_parser(__doc__, QUICK_ARGS)
     parser.add_argument("--samples", type=int, default=300)
     parser.add_argument("--repeats", type=int, default=5)
-    args = parser.parse_args()
+    args = parse_args(parser, argv, QUICK_ARGS)
     cv2.setNumThreads(1)
     config = GTConfig()
     samples = make_samples(args.samples)
@@ -96,7 +85,7 @@ def main() -> None:
         ],
         "rasterize 3x200x100": lambda: [rasterize(s[2], s[0], s[1], config) for s in samples],
     }
-    seconds = {name: median_seconds(fn, args.repeats) for name, fn in cases.items()}
+    seconds = {name: medians(fn, args.repeats).cpu for name, fn in cases.items()}
     speedup = seconds["resample (baseline per-point loop)"] / seconds["resample (ours, vectorized)"]
     rows = [
         (name, instances / sec, len(samples) / sec, sec * 1e3 / len(samples))
@@ -111,7 +100,8 @@ def main() -> None:
         print(f"| {name} | {per_instance:,.0f} | {per_sample:,.0f} | {ms:.3f} |")
     print(f"\nresample speed-up over the per-point loop: {speedup:.1f}x")
     print(f"rasterize: {len(samples) / seconds['rasterize 3x200x100']:,.0f} samples/s on one core")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

@@ -7,19 +7,13 @@ gently curved longitudinal lines, ped crossings as closed rectangles, prediction
 The reference (tests/test_eval_reference.py: python loops, shapely resampling, one CD per pair)
 is too slow for every frame: it runs on a subset and its time is extrapolated per frame.
 
-    PYTHONPATH=. python scripts/bench_eval.py [--frames 6019] [--reference-frames 50]
+    PYTHONPATH=. python scripts/bench_eval.py [--frames 6019] [--reference-frames 50] [--quick]
 """
 
 from __future__ import annotations
 
-import argparse
-import statistics
-import sys
-import time
-from collections.abc import Callable
-from typing import TypeVar
-
 import numpy as np
+from benchlib import bench_parser, medians, parse_args, run
 
 from mapdata.eval import evaluate
 from mapdata.eval.resample import resample_polylines
@@ -28,7 +22,8 @@ from tests.test_eval_reference import reference_evaluate
 X_MIN, X_MAX, Y_MIN, Y_MAX = -30.0, 30.0, -15.0, 15.0
 PER_CLASS = 9
 PER_FRAME = 50
-T = TypeVar("T")
+QUICK_ARGS = ("--frames", "600", "--reference-frames", "30", "--repeats", "3")
+REPORT_ARGS = ("--markdown",)
 
 
 def _curve(rng: np.random.Generator, y: float, x0: float, x1: float) -> np.ndarray:
@@ -105,37 +100,28 @@ def make_job(num_frames: int, seed: int = 0) -> tuple[dict, dict]:
     return gt, pred
 
 
-def _timed(function: Callable[[], T], repeats: int) -> tuple[float, float, T]:
-    """Median wall and CPU seconds of `repeats` calls (CPU time: this process only, so other
-    load on a shared machine inflates it less), and the last result."""
-    walls, cpus = [], []
-    for _ in range(repeats):
-        wall, cpu = time.perf_counter(), time.process_time()
-        result = function()
-        walls.append(time.perf_counter() - wall)
-        cpus.append(time.process_time() - cpu)
-    return statistics.median(walls), statistics.median(cpus), result
-
-
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> int:
+    parser = bench_parser(__doc__, QUICK_ARGS)
     parser.add_argument("--frames", type=int, default=6019)
     parser.add_argument("--reference-frames", type=int, default=50)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table")
-    args = parser.parse_args()
+    args = parse_args(parser, argv, QUICK_ARGS)
 
     gt, pred = make_job(args.frames)
     num_pred = sum(len(p[0]) for p in pred.values())
     num_gt = sum(len(g[0]) for g in gt.values())
-    wall, cpu, fast = _timed(lambda: evaluate(gt, pred, workers=args.workers), args.repeats)
+    full = medians(lambda: evaluate(gt, pred, workers=args.workers), args.repeats)
+    wall, cpu, fast = full.wall, full.cpu, full.result
 
     subset = sorted(gt)[: args.reference_frames]
     sub_gt = {sid: gt[sid] for sid in subset}
     sub_pred = {sid: pred[sid] for sid in subset}
-    ref_wall, ref_cpu, reference = _timed(lambda: reference_evaluate(sub_gt, sub_pred), 1)
-    _, sub_cpu, sub_fast = _timed(lambda: evaluate(sub_gt, sub_pred), args.repeats)
+    ref = medians(lambda: reference_evaluate(sub_gt, sub_pred), 1)
+    ref_wall, ref_cpu, reference = ref.wall, ref.cpu, ref.result
+    sub = medians(lambda: evaluate(sub_gt, sub_pred), args.repeats)
+    sub_cpu, sub_fast = sub.cpu, sub.result
     per_frame = ref_cpu / len(subset)
     worst = max(
         abs(sub_fast.ap[c][t] - reference["ap"][c][repr(t)])
@@ -169,4 +155,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run(main)

@@ -12,14 +12,13 @@ time) and the ratio. Run: `PYTHONPATH=. python scripts/bench_nuscenes.py`.
 
 from __future__ import annotations
 
-import argparse
-import statistics
 import sys
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+from benchlib import bench_parser, medians, parse_args, run
 from nuscenes.map_expansion.map_api import NuScenesMap
 
 from mapdata.converters.nuscenes import (
@@ -36,26 +35,25 @@ VERSION = "v1.0-mini"
 LOCATION = "boston-seaport"
 
 
-def _timed(run: Callable[[], int], repeats: int) -> tuple[float, float, int]:
-    """Median samples/s over repeats, by CPU time and by wall time; and samples per run."""
-    cpu_rates, wall_rates, count = [], [], 0
-    for _ in range(repeats):
-        cpu, wall = time.process_time(), time.perf_counter()
-        count = run()
-        cpu_rates.append(count / (time.process_time() - cpu))
-        wall_rates.append(count / (time.perf_counter() - wall))
-    return statistics.median(cpu_rates), statistics.median(wall_rates), count
+QUICK_ARGS = ("--scenes", "2", "--repeats", "3")
+
+
+def rates(count_samples: Callable[[], int], repeats: int) -> tuple[float, float, int]:
+    """Samples/s over the median CPU and the median wall time of `repeats` runs, and the
+    samples per run."""
+    timing = medians(count_samples, repeats)
+    return timing.result / timing.cpu, timing.result / timing.wall, timing.result
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = bench_parser(__doc__, QUICK_ARGS)
     parser.add_argument("--root", type=Path, default=None, help="existing synthetic dataroot")
     parser.add_argument("--scale", type=float, default=9.0)
     parser.add_argument("--scenes", type=int, default=10, help="scenes of 40 samples")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--reference-samples", type=int, default=10)
     parser.add_argument("--origin", choices=["lidar", "ego"], default="lidar")
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv, QUICK_ARGS)
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
     from tests.nuscenes_reference import reference_instances
 
@@ -95,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         def indexed() -> int:
             return sum(len(convert_scene_chunk(task, frozenset())) for task in tasks)
 
-        cpu, wall, count = _timed(indexed, args.repeats)
+        cpu, wall, count = rates(indexed, args.repeats)
         print(f"indexed:   {cpu:8.1f} samples/s CPU, {wall:8.1f} wall ({count} samples/run)")
 
         samples = [
@@ -130,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
             return len(subset)
 
-        ref_cpu, ref_wall, ref_count = _timed(reference, args.repeats)
+        ref_cpu, ref_wall, ref_count = rates(reference, args.repeats)
         print(
             f"reference: {ref_cpu:8.1f} samples/s CPU, {ref_wall:8.1f} wall "
             f"({ref_count} samples/run)"
@@ -140,4 +138,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run(main)

@@ -14,32 +14,31 @@ prints `uptime` before and after: on a shared machine the load changes what 2 wo
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import subprocess
 import tempfile
-import time
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import shapely
+from benchlib import bench_parser, parse_args, run, timed
 
 # A loopback-only Ray for a benchmark on one machine (read when ray is imported).
 os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
 
-from mapdata.convert import run_conversion
-from mapdata.executors.ray_executor import import_ray
-
 from mapdata.cache.writer import CacheWriter
+from mapdata.run import RunOptions, TaskConverter, run_conversion
+from mapdata.run.ray import import_ray
 from mapdata.sample import make_sample
 from mapdata.types import Discard, GTConfig, MapClass, MapInstance, MapSample
 
 CONFIG = GTConfig()
+QUICK_ARGS = ("--repeats", "1")
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -88,20 +87,28 @@ def convert_bench(task: BenchTask, skip_ids: frozenset[str]) -> list[MapSample |
     return out
 
 
-Converter = Callable[[Any, frozenset[str]], list[MapSample | Discard]]
+@dataclass(frozen=True)
+class BenchConverter:
+    """The TaskConverter of BenchTasks (nothing to load per worker)."""
+
+    def worker_init(self) -> None:
+        pass
+
+    def convert_task(self, task: BenchTask, skip_ids: frozenset[str]) -> list[MapSample | Discard]:
+        return convert_bench(task, skip_ids)
 
 
 @dataclass(frozen=True)
 class Workload:
     tasks: Sequence[Any]
-    convert_fn: Converter
+    converter: TaskConverter
     dataset: str
     split: str
 
 
 def fake_workload(tasks: int, frames: int, instances: int) -> Workload:
     scenes = [BenchTask(f"scene-{k:03d}", frames, instances) for k in range(tasks)]
-    return Workload(scenes, convert_bench, "bench", "val")
+    return Workload(scenes, BenchConverter(), "bench", "val")
 
 
 def av2_workload(root: Path, hz: float) -> Workload:
@@ -112,18 +119,22 @@ def av2_workload(root: Path, hz: float) -> Workload:
         raise SystemExit(
             f"--av2 needs the AV2 converter (mapdata.converters.av2): {error}"
         ) from None
+    from mapdata.cli.function_converter import FunctionConverter
+
     logs = av2.iter_tasks(root, "val", config=CONFIG, frames="poses", hz=hz)
-    return Workload(logs, av2.convert_log, av2.DATASET, "val")
+    return Workload(logs, FunctionConverter(av2.DATASET, {}, av2.convert_log), av2.DATASET, "val")
 
 
 def timed_run(work: Workload, executor: str, workers: int) -> tuple[float, int]:
-    with tempfile.TemporaryDirectory(prefix="bench-ray-") as out:
-        start = time.perf_counter()
+    options = RunOptions(workers=workers, executor=executor)
+
+    def convert() -> Any:
         with CacheWriter(out, CONFIG, work.dataset, work.split) as writer:
-            summary = run_conversion(
-                work.tasks, work.convert_fn, writer, workers=workers, executor=executor
-            )
-        seconds = time.perf_counter() - start
+            return run_conversion(work.tasks, work.converter, writer, options)
+
+    with tempfile.TemporaryDirectory(prefix="bench-ray-") as out:
+        one = timed(convert)
+    seconds, summary = one.wall, one.result
     if summary.exit_code != 0 or summary.failures:
         raise SystemExit(f"benchmark run failed: {summary.line()}")
     return seconds, summary.written
@@ -137,18 +148,15 @@ def measure(work: Workload, executor: str, workers: int, repeats: int) -> tuple[
     return statistics.median(times), samples
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def main(argv: list[str] | None = None) -> int:
+    parser = bench_parser(__doc__, QUICK_ARGS)
     parser.add_argument("--tasks", type=int, default=8)
     parser.add_argument("--frames", type=int, default=6, help="frames per task")
     parser.add_argument("--instances", type=int, default=30, help="random roads per frame")
     parser.add_argument("--av2", type=Path, default=None, help="AV2 sensor root (has val/)")
     parser.add_argument("--hz", type=float, default=50.0, help="AV2 frames per second of poses")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--quick", action="store_true", help="one repeat (for bench_all.py)")
-    args = parser.parse_args()
-    if args.quick:
-        args.repeats = 1
+    args = parse_args(parser, argv, QUICK_ARGS)
     ray = import_ray()
     if args.av2 is not None:
         work = av2_workload(args.av2, args.hz)
@@ -175,7 +183,8 @@ def main() -> None:
         print(f"  {name}: {seconds:.2f} s ({samples / seconds:.1f} samples/s)")
     print(f"speed-up ray x2 / ray x1: {medians['ray x1'][0] / medians['ray x2'][0]:.2f}")
     print(f"ray x1 / local x1 (time ratio): {medians['ray x1'][0] / medians['local x1'][0]:.2f}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

@@ -1,29 +1,41 @@
-"""scripts/bench_all.py: quick options from each script's --help, missing and failing scripts
-reported, one Markdown file with the machine and every table."""
+"""scripts/bench_all.py: the quick and report arguments each script declares, missing and
+failing scripts reported, one Markdown file with the machine and every table; and the
+scripts/benchlib.py helpers every bench_*.py uses."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
-REPO = Path(__file__).resolve().parent.parent
-BENCH_ALL = REPO / "scripts" / "bench_all.py"
+from tests.conftest import REPO_ROOT
 
-# A stand-in benchmark: accepts the options named in OPTIONS and prints its argv as a table.
+BENCH_ALL = REPO_ROOT / "scripts" / "bench_all.py"
+
+
+def _load_benchlib() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("benchlib", REPO_ROOT / "scripts" / "benchlib.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+benchlib = _load_benchlib()
+
+# A stand-in benchmark: declares its arguments (a `--help` would fail: bench_all never asks)
+# and prints its argv as a table.
 FAKE = """
-import argparse, sys
-parser = argparse.ArgumentParser()
-for option in {options!r}:
-    if option in ("--quick", "--markdown"):
-        parser.add_argument(option, action="store_true")
-    else:
-        parser.add_argument(option)
-parser.parse_args()
+import sys
+{declarations}
+if "--help" in sys.argv:
+    sys.exit(99)
 print("| {name} | argv |")
 print("|---|---|")
 print("| args | " + " ".join(sys.argv[1:]) + " |")
@@ -33,8 +45,8 @@ sys.exit({code})
 """
 
 
-def fake(scripts: Path, name: str, options: list[str], code: int = 0) -> None:
-    text = FAKE.format(options=options, name=name, code=code)
+def fake(scripts: Path, name: str, declarations: str = "", code: int = 0) -> None:
+    text = FAKE.format(declarations=declarations, name=name, code=code)
     if code:
         text = text.replace("sys.exit(", "print('boom in ' + __file__, file=sys.stderr); sys.exit(")
     (scripts / f"bench_{name}.py").write_text(textwrap.dedent(text))
@@ -45,7 +57,7 @@ def run_bench_all(*args: str | Path) -> subprocess.CompletedProcess[str]:
         [sys.executable, str(BENCH_ALL), *map(str, args)],
         capture_output=True,
         text=True,
-        env={**os.environ, "PYTHONPATH": str(REPO)},
+        env={**os.environ, "PYTHONPATH": str(REPO_ROOT)},
         timeout=120,
         check=False,
     )
@@ -54,10 +66,10 @@ def run_bench_all(*args: str | Path) -> subprocess.CompletedProcess[str]:
 def test_quick_options_missing_and_failing_scripts(tmp_path: Path) -> None:
     scripts = tmp_path / "scripts"
     scripts.mkdir()
-    fake(scripts, "core", ["--quick", "--markdown", "--samples"])
-    fake(scripts, "eval", ["--frames", "--repeats", "--workers"])
-    fake(scripts, "cache", ["--num-samples"], code=3)
-    fake(scripts, "zeta", ["--samples"])  # not a known name: still run, after the known ones
+    fake(scripts, "core", 'QUICK_ARGS = ("--samples", "60")\nREPORT_ARGS = ("--markdown",)')
+    fake(scripts, "eval", 'QUICK_ARGS: tuple[str, ...] = ("--frames", "600", "--repeats", "3")')
+    fake(scripts, "cache", 'QUICK_ARGS = ("--num-samples", "1000")', code=3)
+    fake(scripts, "zeta")  # not a known name: still run, after the known ones
     out = tmp_path / "docs" / "bench.md"
     done = run_bench_all("--scripts-dir", scripts, "--out", out)
     assert done.returncode == 1, done.stderr
@@ -75,13 +87,14 @@ def test_quick_options_missing_and_failing_scripts(tmp_path: Path) -> None:
         "| shapely |",
     ):
         assert key in text
-    # --quick wins over sizes; --markdown always; size options get their quick values.
-    assert "| args | --quick --markdown |" in text
+    # The declared quick arguments, then the report arguments.
+    assert "| args | --samples 60 --markdown |" in text
     assert "| args | --frames 600 --repeats 3 |" in text
     # Tables stay Markdown; plain-text lines go in a code block, columns kept.
     assert "|---|---|\n| args |" in text
     assert "```text\nplain   aligned   report\n```" in text
-    assert "| args | --samples 60 |" in text
+    zeta = text.split("## zeta")[1]
+    assert "| args |  |" in zeta and "declares no QUICK_ARGS: ran at its defaults" in zeta
     assert "Not present in this checkout" in text.split("## av2")[1].split("##")[0]
     failed = text.split("## cache")[1].split("##")[0]
     assert "**Failed** with exit code 3" in failed and "boom in" in failed
@@ -93,8 +106,8 @@ def test_quick_options_missing_and_failing_scripts(tmp_path: Path) -> None:
 def test_full_and_only(tmp_path: Path) -> None:
     scripts = tmp_path / "scripts"
     scripts.mkdir()
-    fake(scripts, "core", ["--quick", "--markdown"])
-    fake(scripts, "eval", ["--frames"])
+    fake(scripts, "core", 'QUICK_ARGS = ("--quick",)\nREPORT_ARGS = ("--markdown",)')
+    fake(scripts, "eval", 'QUICK_ARGS = ("--frames", "9")')
     out = tmp_path / "b.md"
     done = run_bench_all("--scripts-dir", scripts, "--out", out, "--full", "--only", "core")
     assert done.returncode == 0, done.stderr
@@ -113,3 +126,38 @@ def test_runs_the_real_core_benchmark(tmp_path: Path) -> None:
     text = out.read_text()
     assert "--samples 60 --repeats 3" in text
     assert "| resample (ours, vectorized) |" in text
+
+
+def test_every_bench_script_declares_quick_args_and_exposes_main() -> None:
+    for script in sorted((REPO_ROOT / "scripts").glob("bench_*.py")):
+        if script.name == "bench_all.py":
+            continue
+        text = script.read_text(encoding="utf-8")
+        assert "QUICK_ARGS" in text and "def main(argv" in text, script.name
+        assert "from benchlib import" in text or "import benchlib" in text, script.name
+
+
+def test_medians_of_wall_and_cpu_time_and_the_last_result() -> None:
+    calls = []
+
+    def work() -> int:
+        calls.append(1)
+        return len(calls)
+
+    timing = benchlib.medians(work, 3)
+    assert timing.result == 3 and len(timing.walls) == len(timing.cpus) == 3
+    assert timing.wall == sorted(timing.walls)[1] and timing.cpu == sorted(timing.cpus)[1]
+    with pytest.raises(ValueError, match="repeats"):
+        benchlib.medians(work, 0)
+
+
+def test_quick_expands_to_the_quick_args_and_later_options_win() -> None:
+    quick = ("--samples", "60", "--repeats", "3")
+    parser = benchlib.bench_parser("Bench something.\n\nMore.", quick)
+    parser.add_argument("--samples", type=int, default=300)
+    parser.add_argument("--repeats", type=int, default=5)
+    assert parser.description == "Bench something."
+    args = benchlib.parse_args(parser, [], quick)
+    assert (args.samples, args.repeats) == (300, 5)
+    args = benchlib.parse_args(parser, ["--quick", "--repeats", "1"], quick)
+    assert (args.samples, args.repeats) == (60, 1)
