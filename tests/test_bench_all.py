@@ -23,6 +23,7 @@ def _load_benchlib() -> ModuleType:
     spec = importlib.util.spec_from_file_location("benchlib", REPO_ROOT / "scripts" / "benchlib.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
