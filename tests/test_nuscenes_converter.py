@@ -12,7 +12,6 @@ import pytest
 import shapely
 from nuscenes.map_expansion.map_api import NuScenesMap
 
-from mapdata.convert import run_conversion
 from mapdata.converters.nuscenes import NuScenesConverter, NuScenesTask
 from mapdata.converters.nuscenes.map_index import MapIndex
 from mapdata.converters.nuscenes.maps import load_map_index
@@ -20,6 +19,7 @@ from mapdata.converters.nuscenes.scene import CAMERAS
 from mapdata.converters.nuscenes.tables import load_devkit
 from mapdata.errors import InputError
 from mapdata.geometry import Frame
+from mapdata.run import RunOptions, run_conversion
 from mapdata.synthetic.nuscenes import write_nuscenes
 from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
 from mapdata.synthetic.nuscenes_roads import RoadNetwork
@@ -244,7 +244,7 @@ def test_missing_or_old_map_fails_its_scenes_only(tmp_path: Path) -> None:
     (root / "maps" / "expansion" / "boston-seaport.json").unlink()
     converter = NuScenesConverter(root, "v1.0-mini", "mini_train", GTConfig())
     sink = _MemorySink()
-    summary = run_conversion(converter.list_tasks().tasks, converter.convert_task, sink, workers=1)
+    summary = run_conversion(converter.list_tasks().tasks, converter, sink, RunOptions(workers=1))
     (failure,) = summary.failures
     assert failure.bad_input and "boston-seaport.json" in failure.message
     assert "missing map-expansion JSON" in failure.message
@@ -277,7 +277,7 @@ def test_a_frame_without_map_elements_is_a_sample_with_zero_instances(tmp_path: 
     poses_path.write_text(json.dumps(poses))
     converter = NuScenesConverter(root, "v1.0-mini", "mini_train", GTConfig())
     sink = _MemorySink()
-    summary = run_conversion(converter.list_tasks().tasks, converter.convert_task, sink, workers=1)
+    summary = run_conversion(converter.list_tasks().tasks, converter, sink, RunOptions(workers=1))
     assert summary.discarded == Counter()
     assert summary.written == 3 and summary.exit_code == 0
     empty = [s for s in sink.samples if s.num_instances == 0]
@@ -295,9 +295,9 @@ def test_tables_the_devkit_cannot_load_fail_every_task_once(tmp_path: Path) -> N
     converter = NuScenesConverter(root, "v1.0-mini", "mini_train", GTConfig())
     summary = run_conversion(
         converter.list_tasks().tasks,
-        converter.convert_task,
+        converter,
         _MemorySink(),
-        initializer=converter.worker_init,
+        RunOptions(),
     )
     (failure,) = summary.failures
     assert failure.bad_input and "nuscenes-devkit cannot load these tables" in failure.message

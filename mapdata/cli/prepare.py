@@ -14,7 +14,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from mapdata.cli.common import add_conversion_options, config_from_args, convert_to_cache
+from mapdata.cli.common import (
+    add_conversion_options,
+    config_from_args,
+    convert_to_cache,
+    validate_conversion_args,
+)
 from mapdata.converters.registry import get_converter
 from mapdata.errors import InputError
 
@@ -42,8 +47,9 @@ def main(dataset: str, argv: list[str] | None = None) -> int:
         print(f"{prog}: {message}", file=sys.stderr)
         return 2
 
-    if args.workers < 1 or (args.limit is not None and args.limit < 1):
-        return fail("--workers and --limit must be >= 1")
+    problem = validate_conversion_args(args)
+    if problem is not None:
+        return fail(problem)
     try:
         config = config_from_args(args)
         converter = get_converter(dataset).from_args(args, config)
@@ -52,14 +58,7 @@ def main(dataset: str, argv: list[str] | None = None) -> int:
     try:
         listing = converter.list_tasks()
         summary = convert_to_cache(
-            args,
-            config,
-            converter.name,
-            listing.tasks,
-            converter.convert_task,
-            versions=converter.versions(),
-            desc=f"{prog} {args.split}",
-            initializer=converter.worker_init,
+            args, config, converter, listing.tasks, desc=f"{prog} {args.split}"
         )
     except ValueError as error:
         return fail(str(error))

@@ -10,16 +10,10 @@ from __future__ import annotations
 import argparse
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Protocol, Self
+from typing import Self
 
-from mapdata.types import Discard, GTConfig, MapSample
-
-
-class Task(Protocol):
-    """One unit of conversion work (a scene or a log); picklable."""
-
-    @property
-    def scene_id(self) -> str: ...
+from mapdata.run.types import Result, Task
+from mapdata.types import GTConfig
 
 
 @dataclass(frozen=True)
@@ -31,7 +25,10 @@ class TaskListing:
 
 
 class DatasetConverter(ABC):
-    """One dataset's converter: options, task listing, conversion of one task."""
+    """One dataset's converter: options, task listing, conversion of one task.
+
+    Satisfies the runner's `mapdata.run.TaskConverter` (convert_task, worker_init).
+    """
 
     name: str  # the manifest's `dataset`
     default_origin: str = "ego"  # default of the shared --origin option
@@ -62,7 +59,7 @@ class DatasetConverter(ABC):
         """The tasks of the split, sorted by scene id; InputError when there are none."""
 
     @abstractmethod
-    def convert_task(self, task: Task, skip_ids: frozenset[str]) -> list[MapSample | Discard]:
+    def convert_task(self, task: Task, skip_ids: frozenset[str]) -> list[Result]:
         """The samples (and discards) of one task sorted by timestamp, except `skip_ids`."""
 
     def worker_init(self) -> None:  # noqa: B027 (a no-op by default, by design)
