@@ -62,8 +62,8 @@ class ArcTable:
         polylines never mix; several rows may sample the same polyline. The shift only steers
         the search; interpolation uses the unshifted lengths, and a search landing on either
         side of a vertex yields that same vertex after clipping t. Gathers use flat indices
-        into the padded table, one coordinate at a time (the hot loop of read-time ring
-        rotations).
+        into the padded table, one coordinate at a time. Used by fixed-number resampling
+        (`make_sample`, `resample`); read-time ring rotations use permute's numba kernel.
         """
         k_max = self.cumulative.shape[1]
         shift = np.arange(len(self.lengths)) * (float(self.total.max()) + 1.0)

@@ -23,9 +23,14 @@ from mapdata.run import RunOptions, run_conversion
 from mapdata.synthetic.nuscenes import write_nuscenes
 from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
 from mapdata.synthetic.nuscenes_roads import RoadNetwork
-from mapdata.types import Discard, GTConfig, MapClass, MapSample
+from mapdata.types import Discard, GTConfig, MapClass, MapInstance, MapSample
 
 ROI = (-30.0, -15.0, 30.0, 15.0)
+
+
+def one_frame(index: MapIndex, frame: Frame, roi: tuple[float, ...]) -> list[MapInstance]:
+    """GT instances of one sample: a batch of one."""
+    return index.instances_many([frame], roi)[0]
 
 
 def iter_tasks(
@@ -77,7 +82,7 @@ def _by_class(instances) -> dict[int, list[np.ndarray]]:
 
 
 def test_hand_computed_ego_frame(tiny_map: MapIndex) -> None:
-    found = _by_class(tiny_map.instances(Frame.from_pose(_pose(200, 200, 0.0)), ROI))
+    found = _by_class(one_frame(tiny_map, Frame.from_pose(_pose(200, 200, 0.0)), ROI))
     # Road divider y = 190 crosses the whole patch with no vertex inside it.
     np.testing.assert_allclose(found[0][0], [[-30, -10], [30, -10]], atol=1e-9)
     # Lane divider x = 210 crosses it sideways at x_fwd = 10.
@@ -95,12 +100,12 @@ def test_hand_computed_ego_frame(tiny_map: MapIndex) -> None:
 
 def test_hand_computed_rotated_and_lidar_frames(tiny_map: MapIndex) -> None:
     # Heading +y: the lane divider x = 210 now runs along the patch at y_left = -10.
-    found = _by_class(tiny_map.instances(Frame.from_pose(_pose(200, 200, math.pi / 2)), ROI))
+    found = _by_class(one_frame(tiny_map, Frame.from_pose(_pose(200, 200, math.pi / 2)), ROI))
     np.testing.assert_allclose(found[0][-1], [[-30, -10], [30, -10]], atol=1e-9)
     # LIDAR_TOP at (1.0, 0.5) in the ego, x right / y forward: the GT frame sits on the lidar.
     lidar2ego = _pose(1.0, 0.5, -math.pi / 2)
     frame = Frame.from_pose(_pose(200, 200, 0.0), "lidar", lidar2ego)
-    found = _by_class(tiny_map.instances(frame, ROI))
+    found = _by_class(one_frame(tiny_map, frame, ROI))
     np.testing.assert_allclose(found[0][0], [[-30, -10.5], [30, -10.5]], atol=1e-9)
     np.testing.assert_allclose(found[2][0], [[29.8, -0.5], [-29.8, -0.5]], atol=1e-9)
 
@@ -112,7 +117,7 @@ def test_devkit_record_query_would_miss_the_crossing_divider(tiny_map: MapIndex)
     line = shapely.LineString([[150.0, 190.0], [250.0, 190.0]])
     assert line.intersects(patch)
     assert not shapely.contains_xy(patch, [150.0, 250.0], [190.0, 190.0]).any()
-    assert any(i.class_id == MapClass.DIVIDER for i in tiny_map.instances(frame, ROI))
+    assert any(i.class_id == MapClass.DIVIDER for i in one_frame(tiny_map, frame, ROI))
 
 
 @pytest.fixture(scope="module")

@@ -23,11 +23,16 @@ from scipy.optimize import linear_sum_assignment
 from mapdata.converters.nuscenes.map_index import MapIndex
 from mapdata.geometry import Frame
 from mapdata.synthetic.nuscenes import write_nuscenes
-from mapdata.types import MapClass
+from mapdata.types import MapClass, MapInstance
 from tests.reference.nuscenes import reference_instances
 
 TOLERANCE = 0.01  # m
 LOCATION = "boston-seaport"
+
+
+def one_frame(index: MapIndex, frame: Frame, roi: tuple[float, ...]) -> list[MapInstance]:
+    """GT instances of one sample: a batch of one."""
+    return index.instances_many([frame], roi)[0]
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +103,7 @@ def _assert_same(index: MapIndex, nmap: NuScenesMap, ego2global, lidar2ego, roi,
     they are paired by least Chamfer (Hungarian); every pair must still be the same line.
     """
     expected = reference_instances(nmap, ego2global, lidar2ego, roi, origin)
-    got = index.instances(Frame.from_pose(ego2global, origin, lidar2ego), roi)
+    got = one_frame(index, Frame.from_pose(ego2global, origin, lidar2ego), roi)
     for class_id, reference in expected.items():
         ours = [instance.polyline for instance in got if instance.class_id == class_id]
         assert len(ours) == len(reference), f"class {class_id}: {len(ours)} vs {len(reference)}"
@@ -180,7 +185,7 @@ def test_many_samples_at_once_equal_one_at_a_time(city) -> None:
     together = index.instances_many(frames, roi)
     assert together[-1] == [] and index.instances_many([], roi) == []
     for frame, many in zip(frames, together, strict=True):
-        single = index.instances(frame, roi)
+        single = one_frame(index, frame, roi)
         assert [i.class_id for i in many] == [i.class_id for i in single]
         for a, b in zip(many, single, strict=True):
             assert np.array_equal(a.polyline, b.polyline) and a.closed == b.closed

@@ -173,10 +173,6 @@ class MapIndex:
         for reason, count in sorted(self.skipped.items()):
             LOGGER.warning("map %s: skipped %d records: %s", nmap.map_name, count, reason)
 
-    def instances(self, frame: Frame, roi: Roi) -> list[MapInstance]:
-        """GT instances of one sample in the GT frame: dividers, ped crossings, boundaries."""
-        return self.instances_many([frame], roi)[0]
-
     def instances_many(self, frames: Sequence[Frame], roi: Roi) -> list[list[MapInstance]]:
         """GT instances of many samples (a scene), with one patch query and one clip per kind.
 
