@@ -32,7 +32,10 @@ class Frame:
 
     @classmethod
     def from_pose(
-        cls, ego2global: np.ndarray, origin: str = "ego", lidar2ego: np.ndarray | None = None
+        cls,
+        global_from_ego: np.ndarray,
+        origin: str = "ego",
+        ego_from_lidar: np.ndarray | None = None,
     ) -> Frame:
         """The GT frame of a sample: the ego's, or the lidar's with x along the lidar's y axis.
 
@@ -40,15 +43,17 @@ class Frame:
         is the lidar's y axis, so (x_fwd, y_left) = (y_lidar, -x_lidar).
         """
         if origin == "ego":
-            pose = np.asarray(ego2global, dtype=np.float64)
+            pose = np.asarray(global_from_ego, dtype=np.float64)
             return cls((float(pose[0, 3]), float(pose[1, 3])), yaw_from_rotation(pose[:3, :3]))
         if origin != "lidar":
             raise ValueError(f"origin must be 'ego' or 'lidar', got {origin!r}")
-        if lidar2ego is None:
-            raise ValueError("origin='lidar' needs lidar2ego")
-        pose = np.asarray(ego2global, dtype=np.float64) @ np.asarray(lidar2ego, dtype=np.float64)
-        heading = yaw_from_rotation(pose[:3, :3]) + math.pi / 2.0
-        return cls((float(pose[0, 3]), float(pose[1, 3])), heading)
+        if ego_from_lidar is None:
+            raise ValueError("origin='lidar' needs ego_from_lidar")
+        global_from_lidar = np.asarray(global_from_ego, dtype=np.float64) @ np.asarray(
+            ego_from_lidar, dtype=np.float64
+        )
+        heading = yaw_from_rotation(global_from_lidar[:3, :3]) + math.pi / 2.0
+        return cls((float(global_from_lidar[0, 3]), float(global_from_lidar[1, 3])), heading)
 
     def patch(self, roi: Roi) -> shapely.Polygon:
         """The ROI rectangle of this frame, in global coordinates."""

@@ -158,7 +158,7 @@ class CameraRecord:
     width: int
     height: int
     intrinsics: np.ndarray  # [3, 3]
-    cam2ego: np.ndarray  # [4, 4]
+    cam2ego: np.ndarray  # [4, 4], ego_from_camera (the cache column's name)
 
 
 @dataclass
@@ -177,8 +177,8 @@ class MapSample:
     scene_id: str
     location: str
     timestamp_ns: int
-    ego2global: np.ndarray  # float64 [4, 4]
-    lidar2ego: np.ndarray  # float64 [4, 4]
+    ego2global: np.ndarray  # float64 [4, 4], global_from_ego (the cache column's name)
+    lidar2ego: np.ndarray  # float64 [4, 4], ego_from_lidar (the cache column's name)
     cameras: list[CameraRecord] = field(default_factory=list)
     instance_class: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
     instance_closed: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))

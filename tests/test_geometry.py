@@ -49,7 +49,7 @@ def test_patch_of_rotated_ego_has_forward_extent_along_heading() -> None:
 def test_lidar_origin_relabels_axes() -> None:
     # Lidar rotated -90° about z in the ego (x right, y forward, as on nuScenes LIDAR_TOP).
     lidar2ego = pose(1.0, 0.0, -math.pi / 2)
-    frame = Frame.from_pose(pose(0.0, 0.0, 0.0), origin="lidar", lidar2ego=lidar2ego)
+    frame = Frame.from_pose(pose(0.0, 0.0, 0.0), origin="lidar", ego_from_lidar=lidar2ego)
     assert frame.center_xy == (1.0, 0.0)
     assert math.isclose(frame.heading, 0.0, abs_tol=1e-12)
     # A point 5 m ahead of the ego is (x_fwd, y_left) = (4, 0) in the lidar-origin frame.
