@@ -16,8 +16,8 @@ from mapdata.converters.av2.dividers import (
     divider_entries,
     divider_paths,
 )
-from tests.reference.av2 import _reference_paths
 from tests.reference.av2 import long_axis as reference_long_axis
+from tests.reference.av2 import reference_paths
 
 
 def line(*xy: tuple[float, float]) -> np.ndarray:
@@ -122,7 +122,7 @@ def test_chaining_matches_networkx_simple_paths(entries: dict[int, dict]) -> Non
             for sid, e in entries.items()
         }
     )
-    theirs = _reference_paths(entries)  # networkx all_simple_paths, then simplify(0.2)
+    theirs = reference_paths(entries)  # networkx all_simple_paths, then simplify(0.2)
     assert len(ours) == len(theirs)
     for mine, reference in zip(ours, theirs, strict=True):
         simplified = shapely.simplify(shapely.LineString(mine), 0.2, preserve_topology=True)

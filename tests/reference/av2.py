@@ -81,7 +81,7 @@ def oriented(coords: np.ndarray, clockwise: bool) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- dividers
-def _reference_paths(side: dict[int, dict]) -> list[LineString]:
+def reference_paths(side: dict[int, dict]) -> list[LineString]:
     graph = nx.DiGraph()
     for value in side.values():
         pts = np.round(value["polyline"], 3)
@@ -133,7 +133,7 @@ def reference_dividers(log_map: LogMap, patch: Polygon, ego_from_city: np.ndarra
         if value["nb"] in left:
             del left[value["nb"]]
     lines = []
-    for path in _reference_paths(left) + _reference_paths(right):
+    for path in reference_paths(left) + reference_paths(right):
         for part in line_parts(path.intersection(patch)):
             lines.append(LineString(to_ego(np.array(part.coords), ego_from_city)))
     buffers = [line.buffer(1.0, cap_style="flat", join_style="mitre") for line in lines]
