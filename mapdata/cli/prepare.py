@@ -57,12 +57,15 @@ def main(dataset: str, argv: list[str] | None = None) -> int:
         return fail(str(error))
     try:
         listing = converter.list_tasks()
+    except ValueError as error:  # a split the dataset version does not have
+        return fail(str(error))
+    except InputError as error:
+        return fail(f"bad input: {error}")
+    try:
         summary = convert_to_cache(
             args, config, converter, listing.tasks, desc=f"{prog} {args.split}"
         )
-    except ValueError as error:
-        return fail(str(error))
-    except InputError as error:
+    except InputError as error:  # a cache of another config, say
         return fail(f"bad input: {error}")
     notes = "".join(f", {note}" for note in listing.notes)
     print(f"{prog}: {summary.line()}{notes}")
