@@ -9,7 +9,7 @@ import hashlib
 import json
 import math
 from dataclasses import asdict, dataclass, field, fields
-from enum import IntEnum
+from enum import IntEnum, StrEnum
 from typing import Any
 
 import numpy as np
@@ -26,6 +26,9 @@ class MapClass(IntEnum):
 CLASS_NAMES: tuple[str, ...] = ("divider", "ped_crossing", "boundary")
 GT_STYLES = ("maptrv2",)
 ORIGINS = ("ego", "lidar")
+# Mask line width bound: MapTR-style masks use 1-5 px; far wider lines blot out the map and
+# rasterize for minutes (1000 px on a 200x100 mask), so a larger value is an argument error.
+MAX_THICKNESS = 50
 ORDERINGS = ("maptr_v2", "full")
 # Value that pads unused orderings; far outside any ROI so it never wins a min.
 PAD_VALUE = -10000.0
@@ -91,8 +94,10 @@ class GTConfig:
                 )
         if isinstance(self.thickness, bool) or not isinstance(self.thickness, int):
             raise ValueError(f"GTConfig.thickness must be an int, got {self.thickness!r}")
-        if self.thickness < 1:
-            raise ValueError(f"GTConfig.thickness must be >= 1, got {self.thickness}")
+        if not 1 <= self.thickness <= MAX_THICKNESS:
+            raise ValueError(
+                f"GTConfig.thickness must be 1..{MAX_THICKNESS} px, got {self.thickness}"
+            )
 
     @property
     def raster_shape(self) -> tuple[int, int, int]:
@@ -150,7 +155,7 @@ class CameraRecord:
     width: int
     height: int
     intrinsics: np.ndarray  # [3, 3]
-    cam2ego: np.ndarray  # [4, 4]
+    cam2ego: np.ndarray  # [4, 4], ego_from_camera (the cache column's name)
 
 
 @dataclass
@@ -169,8 +174,8 @@ class MapSample:
     scene_id: str
     location: str
     timestamp_ns: int
-    ego2global: np.ndarray  # float64 [4, 4]
-    lidar2ego: np.ndarray  # float64 [4, 4]
+    ego2global: np.ndarray  # float64 [4, 4], global_from_ego (the cache column's name)
+    lidar2ego: np.ndarray  # float64 [4, 4], ego_from_lidar (the cache column's name)
     cameras: list[CameraRecord] = field(default_factory=list)
     instance_class: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
     instance_closed: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
@@ -183,9 +188,21 @@ class MapSample:
         return len(self.instance_class)
 
 
+class DiscardReason(StrEnum):
+    """Why a frame is not a sample, for every dataset; the manifest counts discards by value.
+
+    A frame with no map element is not a discard: it is a sample with zero instances
+    (docs/core.md, "Converter policy").
+    """
+
+    POSE_GAP = "pose_gap"  # no ego pose near the frame's time
+    MISSING_CAMERA = "missing_camera"  # a required camera image is absent or off-time
+    MISSING_LIDAR = "missing_lidar"  # the frame's lidar sweep is absent
+
+
 @dataclass(frozen=True)
 class Discard:
     """A frame a converter could not turn into a sample; counted by reason in the manifest."""
 
     sample_id: str
-    reason: str
+    reason: DiscardReason

@@ -2,9 +2,9 @@
 
 Writes a synthetic nuScenes dataset (one city-sized map, `--scale 9`: > 5,000 divider lines,
 > 3,000 polygons) unless `--root` names one, then in one process and one run times
-  * indexed: `convert_scene_chunk` (devkit records, GT via the STRtree index, fixed-number
-    sampling and masks: the whole per-sample path of `prepare_nuscenes`), and
-  * reference: the literal per-record loops of tests/nuscenes_reference.py plus the same
+  * indexed: `NuScenesConverter.convert_task` (devkit records, GT via the STRtree index,
+    fixed-number sampling and masks: the whole per-sample path of `prepare_nuscenes`), and
+  * reference: the literal per-record loops of tests/reference/nuscenes.py plus the same
     `make_sample`, on a subset of the same samples,
 and prints samples/s per worker (median over repeats, CPU time of this process, and wall
 time) and the ratio. Run: `PYTHONPATH=. python scripts/bench_nuscenes.py`.
@@ -12,52 +12,47 @@ time) and the ratio. Run: `PYTHONPATH=. python scripts/bench_nuscenes.py`.
 
 from __future__ import annotations
 
-import argparse
-import statistics
 import sys
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+from benchlib import bench_parser, medians, parse_args, run
 from nuscenes.map_expansion.map_api import NuScenesMap
 
-from mapdata.converters.nuscenes import (
-    convert_scene_chunk,
-    iter_tasks,
-    load_devkit,
-    load_map_index,
-)
-from mapdata.converters.synthetic.nuscenes import write_nuscenes
+from mapdata.converters.nuscenes import NuScenesConverter
+from mapdata.converters.nuscenes.maps import load_map_index
+from mapdata.converters.nuscenes.tables import load_devkit
 from mapdata.sample import make_sample
+from mapdata.synthetic.nuscenes import write_nuscenes
 from mapdata.types import GTConfig, MapClass, MapInstance, MapSample
 
 VERSION = "v1.0-mini"
 LOCATION = "boston-seaport"
 
 
-def _timed(run: Callable[[], int], repeats: int) -> tuple[float, float, int]:
-    """Median samples/s over repeats, by CPU time and by wall time; and samples per run."""
-    cpu_rates, wall_rates, count = [], [], 0
-    for _ in range(repeats):
-        cpu, wall = time.process_time(), time.perf_counter()
-        count = run()
-        cpu_rates.append(count / (time.process_time() - cpu))
-        wall_rates.append(count / (time.perf_counter() - wall))
-    return statistics.median(cpu_rates), statistics.median(wall_rates), count
+QUICK_ARGS = ("--scenes", "2", "--repeats", "3")
+
+
+def rates(count_samples: Callable[[], int], repeats: int) -> tuple[float, float, int]:
+    """Samples/s over the median CPU and the median wall time of `repeats` runs, and the
+    samples per run."""
+    timing = medians(count_samples, repeats)
+    return timing.result / timing.cpu, timing.result / timing.wall, timing.result
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = bench_parser(__doc__, QUICK_ARGS)
     parser.add_argument("--root", type=Path, default=None, help="existing synthetic dataroot")
     parser.add_argument("--scale", type=float, default=9.0)
     parser.add_argument("--scenes", type=int, default=10, help="scenes of 40 samples")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--reference-samples", type=int, default=10)
     parser.add_argument("--origin", choices=["lidar", "ego"], default="lidar")
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv, QUICK_ARGS)
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    from tests.nuscenes_reference import reference_instances
+    from tests.reference.nuscenes import reference_instances
 
     with tempfile.TemporaryDirectory() as scratch:
         root = args.root or Path(scratch)
@@ -82,9 +77,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"{counts['lane']} lanes), {info.num_samples} samples"
             )
         config = GTConfig(origin=args.origin)
-        tasks = iter_tasks(root, VERSION, "mini_train", config) + iter_tasks(
-            root, VERSION, "mini_val", config
-        )
+        converters = [
+            NuScenesConverter(root, VERSION, s, config) for s in ("mini_train", "mini_val")
+        ]
+        jobs = [(c, task) for c in converters for task in c.list_tasks().tasks]
         start = time.perf_counter()
         load_devkit(str(root), VERSION)
         print(f"devkit tables loaded in {time.perf_counter() - start:.1f} s")
@@ -93,13 +89,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"map index built in {time.perf_counter() - start:.1f} s (once per worker)")
 
         def indexed() -> int:
-            return sum(len(convert_scene_chunk(task, frozenset())) for task in tasks)
+            return sum(len(c.convert_task(task, frozenset())) for c, task in jobs)
 
-        cpu, wall, count = _timed(indexed, args.repeats)
+        cpu, wall, count = rates(indexed, args.repeats)
         print(f"indexed:   {cpu:8.1f} samples/s CPU, {wall:8.1f} wall ({count} samples/run)")
 
         samples = [
-            r for r in convert_scene_chunk(tasks[0], frozenset()) if isinstance(r, MapSample)
+            r for r in jobs[0][0].convert_task(jobs[0][1], frozenset()) if isinstance(r, MapSample)
         ]
         step = max(1, len(samples) // args.reference_samples)
         subset = samples[::step][: args.reference_samples]
@@ -130,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
             return len(subset)
 
-        ref_cpu, ref_wall, ref_count = _timed(reference, args.repeats)
+        ref_cpu, ref_wall, ref_count = rates(reference, args.repeats)
         print(
             f"reference: {ref_cpu:8.1f} samples/s CPU, {ref_wall:8.1f} wall "
             f"({ref_count} samples/run)"
@@ -140,4 +136,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run(main)

@@ -6,8 +6,8 @@ from pathlib import Path
 
 from mapdata.cli.prepare_av2 import main as prepare_av2
 from mapdata.cli.prepare_nuscenes import main as prepare_nuscenes
-from mapdata.converters.synthetic.av2 import SyntheticAv2Log, write_av2_log
-from mapdata.converters.synthetic.nuscenes import write_nuscenes
+from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_log
+from mapdata.synthetic.nuscenes import write_nuscenes
 
 
 def write_nuscenes_cache(root: Path) -> Path:

@@ -20,9 +20,9 @@ import pytest
 
 import mapdata.cache.manifest
 from mapdata.cache.reader import MapCache
-from mapdata.cache.synthetic import synthetic_samples
 from mapdata.cache.verify import verify_cache
 from mapdata.cache.writer import CacheWriter
+from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.types import GTConfig, MapSample
 
 CONFIG = GTConfig()

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 from mapdata.cache.reader import MapCache
-from mapdata.cache.synthetic import synthetic_samples
 from mapdata.cache.torch import MapDataset, collate_samples
 from mapdata.cache.writer import CacheWriter
 from mapdata.errors import InputError
+from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.types import GTConfig, MapSample
 
 AV2_OPTIONS = {"frames": "annotated", "hz": 10.0, "include_failed_logs": False}

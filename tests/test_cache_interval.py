@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mapdata.cache.reader import MapCache, select_rows
-from mapdata.cache.synthetic import synthetic_samples
 from mapdata.cache.torch import MapDataset
 from mapdata.cache.writer import CacheWriter
+from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.types import GTConfig
 
 
