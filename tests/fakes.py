@@ -11,6 +11,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -115,7 +116,11 @@ class FakeConverter:
     """The TaskConverter of FakeTasks. With `init_log`, worker_init appends its pid to that
     file and convert_task refuses to run in a process where worker_init did not run."""
 
+    name: ClassVar[str] = "fake"  # the manifest's dataset (mapdata.cli.common.CacheConverter)
     init_log: str = ""
+
+    def versions(self) -> dict[str, str]:
+        return {}
 
     def worker_init(self) -> None:
         if self.init_log:

@@ -190,6 +190,19 @@ def _outcomes(
         yield _refuse_duplicates(outcome, listed, writer.out_dir)
 
 
+def _stop(driver: _Driver | None) -> bool:
+    """Stop the driver's tasks; True if every task has ended. A cluster that went down with
+    the interrupt (Ctrl-C reaches a local Ray's processes too) is reported, not raised, so
+    the caller's own exit (the interrupt, the summary) is never masked."""
+    if driver is None:
+        return True
+    try:
+        return driver.stop()
+    except Exception as error:
+        report(f"could not stop the Ray tasks cleanly: {error}")
+        return False
+
+
 def run_on_ray(
     tasks: list[Task],
     converter: TaskConverter,
@@ -235,7 +248,7 @@ def run_on_ray(
         consume(_outcomes(driver, summary, listed, writer), list_shards, summary, options)
         finished = True
     finally:
-        ended = driver is None or driver.stop()
+        ended = _stop(driver)
         if finished and ended:
             for name in remove_unlisted_files(writer.out_dir, writer.manifest):
                 report(f"removed {name}: written by a failed, killed or superseded attempt")
