@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from mapdata.run import RunOptions, run_conversion
-from tests.fakes import FakeConverter, FakeTask, ListSink
+from mapdata.run import ConversionInterrupted, RunOptions, run_conversion
+from tests.fakes import FakeConverter, FakeTask, ListSink, Result
 
 
 def test_writes_in_scene_then_time_order_and_counts_discards() -> None:
@@ -89,3 +90,28 @@ def test_process_pool_gives_the_same_result_as_in_process(tmp_path: Path) -> Non
     for a, b in zip(local.samples, pooled.samples, strict=True):
         assert np.array_equal(a.instance_points, b.instance_points)
         assert np.array_equal(a.mask, b.mask)
+
+
+@dataclass(frozen=True)
+class InterruptedAt(FakeConverter):
+    """Ctrl-C arrives while task `at` converts."""
+
+    at: str = ""
+
+    def convert_task(self, task: FakeTask, skip_ids: frozenset[str]) -> list[Result]:
+        if task.scene_id == self.at:
+            raise KeyboardInterrupt
+        return super().convert_task(task, skip_ids)
+
+
+def test_ctrl_c_raises_with_the_summary_of_what_was_written() -> None:
+    sink = ListSink()
+    tasks = [FakeTask("a", 3), FakeTask("b", 3), FakeTask("c", 3)]
+    with pytest.raises(ConversionInterrupted) as caught:
+        run_conversion(tasks, InterruptedAt(at="b"), sink, RunOptions())
+    summary = caught.value.summary
+    assert isinstance(caught.value, KeyboardInterrupt)
+    assert summary.interrupted and summary.exit_code == 130
+    assert summary.written == len(sink.samples) == 2
+    assert summary.line().startswith("interrupted: wrote 2 samples")
+    assert summary.line().endswith("rerun to resume")
