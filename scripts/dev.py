@@ -1,5 +1,8 @@
 """Set-up and task runner: `python3.11 scripts/dev.py test|demo|lint|ci|setup`.
 
+`test [--fast] [PYTEST ARGS]`: the test suite; `--fast` leaves out the tests marked slow
+(CI runs everything). Other arguments go to pytest as they are.
+
 Needs only Python 3.11 and pip. Creates `.venv` in the repository root on first use and
 installs the pinned environment into it; later calls reuse it (a stamp file records the hash
 of the requirement files, so an edit to them re-runs the install). Idempotent.
@@ -75,9 +78,24 @@ def lint() -> int:
     return code or run_in_venv("-m", "ruff", "format", "--check", ".")
 
 
+FAST = "--fast"
+NOT_SLOW = "not slow"
+
+
+def pytest_args(extra: list[str]) -> list[str]:
+    """pytest's arguments for `test EXTRA`: `--fast` becomes a marker filter that leaves out
+    the slow tests, combined with a `-m EXPR` given as well."""
+    if FAST not in extra:
+        return list(extra)
+    rest = [arg for arg in extra if arg != FAST]
+    if "-m" in rest[:-1]:
+        at = rest.index("-m")
+        return [*rest[:at], "-m", f"({rest[at + 1]}) and {NOT_SLOW}", *rest[at + 2 :]]
+    return ["-m", NOT_SLOW, *rest]
+
+
 def test(extra: list[str]) -> int:
-    code = run_in_venv("-m", "pytest", *extra)
-    return code
+    return run_in_venv("-m", "pytest", *pytest_args(extra))
 
 
 def main(argv: list[str]) -> int:
