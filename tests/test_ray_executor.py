@@ -90,10 +90,16 @@ def manifest_of(cache_dir: Path) -> dict:
     return json.loads((cache_dir / MANIFEST_NAME).read_text())
 
 
-def test_ray_and_local_runs_write_the_same_samples(tmp_path: Path, ray_address: str) -> None:
+def test_ray_and_local_runs_write_the_same_samples(
+    tmp_path: Path, ray_address: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     tasks = [FakeTask("d", 5), FakeTask("a", 9), FakeTask("c", 4, fail="input"), FakeTask("b", 6)]
     local = convert_into(tmp_path / "local", tasks, "local")
     on_ray = convert_into(tmp_path / "ray", tasks, "ray")
+    captured = capsys.readouterr()
+    # Both executors report failures on stderr, never on stdout (the summary line's place).
+    assert captured.err.count("FAILED c: /data/c/map.json [c]: malformed JSON") == 2
+    assert "FAILED" not in captured.out
     for summary in (local, on_ray):
         assert (summary.written, dict(summary.discarded)) == (17, {"missing_camera": 3})
         assert [f.scene_id for f in summary.failures] == ["c"] and summary.exit_code == 2

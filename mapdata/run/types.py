@@ -1,7 +1,7 @@
 """The runner's vocabulary: tasks, converters, sinks, options, failures and the run summary.
 
-Dataset-agnostic: a converter (TaskConverter) turns one picklable task (a log, a group of
-scenes: whatever unit its dataset converts at once) into samples and discards; the runner
+Dataset-agnostic: a converter (TaskConverter) turns one picklable task (whatever unit its
+dataset converts at once: an AV2 log, a nuScenes scene) into samples and discards; the runner
 (mapdata.run.run_conversion) owns parallelism, ordering, resume, failure isolation and the
 end-of-run summary, and feeds a sink (a CacheWriter).
 """
