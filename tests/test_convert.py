@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -9,6 +11,7 @@ import numpy as np
 import pytest
 
 from mapdata.run import ConversionInterrupted, RunOptions, run_conversion
+from mapdata.types import MapSample
 from tests.fakes import FakeConverter, FakeTask, ListSink, Result
 
 
@@ -115,3 +118,28 @@ def test_ctrl_c_raises_with_the_summary_of_what_was_written() -> None:
     assert summary.written == len(sink.samples) == 2
     assert summary.line().startswith("interrupted: wrote 2 samples")
     assert summary.line().endswith("rerun to resume")
+
+
+class InterruptingSink(ListSink):
+    """Ctrl-C (a real SIGINT to this process) arrives while the second sample is added."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.completed: list[str] = []
+
+    def add(self, sample: MapSample) -> None:
+        self.samples.append(sample)
+        if len(self.samples) == 2:
+            os.kill(os.getpid(), signal.SIGINT)
+        self.completed.append(sample.sample_id)
+
+
+def test_ctrl_c_while_an_outcome_is_written_waits_for_it_to_complete() -> None:
+    sink = InterruptingSink()
+    tasks = [FakeTask("a", 4), FakeTask("b", 4)]
+    with pytest.raises(ConversionInterrupted) as caught:
+        run_conversion(tasks, FakeConverter(), sink, RunOptions())
+    # All of task a (3 samples) was written, each add ran to its end; task b never started.
+    assert sink.completed == ["a/000", "a/002", "a/003"] == [s.sample_id for s in sink.samples]
+    assert caught.value.summary.written == 3
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored

@@ -3,8 +3,11 @@ stderr, stop at the sample limit."""
 
 from __future__ import annotations
 
+import signal
 import sys
-from collections.abc import Callable, Iterable
+import threading
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from typing import Protocol, TypeVar
 
 from tqdm import tqdm
@@ -30,6 +33,25 @@ def report(message: str) -> None:
     tqdm.write(message, file=sys.stderr)
 
 
+@contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """Hold Ctrl-C while the block runs and raise it (KeyboardInterrupt) once it is done, so
+    that an interrupt never lands halfway through writing an outcome (a shard written but
+    not yet listed, a buffer flushed but not yet cleared). Only the main thread gets signals;
+    elsewhere this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
+    if caught:
+        raise KeyboardInterrupt
+
+
 def consume(
     outcomes: Iterable[OutcomeT],
     apply: Callable[[OutcomeT], None],
@@ -38,7 +60,8 @@ def consume(
 ) -> None:
     """Feed each successful outcome, in order, to `apply` (which writes it and counts
     `summary.written`); record and report failures; stop once `options.limit` samples are
-    written. An exception (Ctrl-C included) ends the loop as it is."""
+    written. An exception ends the loop as it is; Ctrl-C waits until the outcome being
+    written is complete."""
     progress = tqdm(total=summary.tasks, desc=options.desc, unit="task", dynamic_ncols=True)
     try:
         for outcome in outcomes:
@@ -47,7 +70,8 @@ def consume(
                 summary.failures.append(outcome.failure)
                 report(f"FAILED {outcome.scene_id}: {outcome.failure.message}")
                 continue
-            apply(outcome)
+            with interrupts_deferred():
+                apply(outcome)
             progress.set_postfix(samples=summary.written)
             if options.limit is not None and summary.written >= options.limit:
                 break

@@ -215,7 +215,8 @@ def run_on_ray(
     `writer` must be the open CacheWriter of the output directory (it holds the directory's
     lock and the manifest). Without `options.ray_address` and without an initialized Ray, a
     local Ray with `options.workers` CPUs is started for the run and shut down after it. On
-    any exit (Ctrl-C included) the unfinished tasks are cancelled and waited for first.
+    any exit (Ctrl-C included) the unfinished tasks are cancelled and waited for, and once
+    every task has ended the files the manifest does not list are deleted.
     """
     if not isinstance(writer, ShardSink):
         raise TypeError(
@@ -230,7 +231,6 @@ def run_on_ray(
     summary.already_cached = sum(len(skip) for skip in skips)
     listed: set[str] = set().union(*skips)
     started = _connect(ray, options.ray_address, options.workers)
-    finished = False
     driver = None
     try:
         driver = _Driver(ray, _jobs(ordered, converter, writer, skips, options.limit))
@@ -246,11 +246,11 @@ def run_on_ray(
             summary.written += len(outcome.sample_ids)
 
         consume(_outcomes(driver, summary, listed, writer), list_shards, summary, options)
-        finished = True
     finally:
         ended = _stop(driver)
-        if finished and ended:
+        if ended:  # no task can still write: files the manifest does not list are garbage
             for name in remove_unlisted_files(writer.out_dir, writer.manifest):
-                report(f"removed {name}: written by a failed, killed or superseded attempt")
+                why = "written by a failed, killed, superseded or interrupted attempt"
+                report(f"removed {name}: {why}")
         if started:
             ray.shutdown()
