@@ -16,11 +16,11 @@ from typing import ClassVar
 import numpy as np
 
 from mapdata.errors import InputError
+from mapdata.run import Result
 from mapdata.sample import make_sample
 from mapdata.types import Discard, GTConfig, MapClass, MapInstance, MapSample
 
 CONFIG = GTConfig()
-Result = MapSample | Discard
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,15 @@ from mapdata.run.local import run_local
 from mapdata.run.types import ConversionSummary, RunOptions, SampleSink, Task, TaskConverter
 
 
+class ConversionInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a conversion, after the workers were stopped; `summary` says what was
+    written (those samples stay in the sink)."""
+
+    def __init__(self, summary: ConversionSummary) -> None:
+        super().__init__("conversion interrupted")
+        self.summary = summary
+
+
 def run_conversion(
     tasks: Sequence[Task],
     converter: TaskConverter,
@@ -41,12 +50,3 @@ def run_conversion(
     finally:
         summary.seconds = time.perf_counter() - start
     return summary
-
-
-class ConversionInterrupted(KeyboardInterrupt):
-    """Ctrl-C during a conversion, after the workers were stopped; `summary` says what was
-    written (those samples stay in the sink)."""
-
-    def __init__(self, summary: ConversionSummary) -> None:
-        super().__init__("conversion interrupted")
-        self.summary = summary
