@@ -122,6 +122,9 @@ class FakeConverter:
     def versions(self) -> dict[str, str]:
         return {}
 
+    def source_options(self) -> dict[str, str | int | float | bool]:
+        return {}
+
     def worker_init(self) -> None:
         if self.init_log:
             WORKER_STATE["init_log"] = self.init_log
