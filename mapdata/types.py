@@ -21,9 +21,15 @@ class MapClass(IntEnum):
     DIVIDER = 0
     PED_CROSSING = 1
     BOUNDARY = 2
+    CENTERLINE = 3
 
 
-CLASS_NAMES: tuple[str, ...] = ("divider", "ped_crossing", "boundary")
+# Names by class id. The default set is the three classes MapTR-family papers report;
+# centerline (MapTRv2's fourth class) is opt-in. Ids never shift: a cache without centerlines
+# simply has no class 3, and mask channel k is class id k.
+ALL_CLASS_NAMES: tuple[str, ...] = ("divider", "ped_crossing", "boundary", "centerline")
+CLASS_NAMES: tuple[str, ...] = ALL_CLASS_NAMES[:3]
+CLASS_SETS: tuple[tuple[str, ...], ...] = (CLASS_NAMES, ALL_CLASS_NAMES)
 GT_STYLES = ("maptrv2",)
 ORIGINS = ("ego", "lidar")
 # Mask line width bound: MapTR-style masks use 1-5 px; far wider lines blot out the map and
@@ -81,8 +87,11 @@ class GTConfig:
             raise ValueError(f"GTConfig.origin must be one of {ORIGINS}, got {self.origin!r}")
         if self.gt_style not in GT_STYLES:
             raise ValueError(f"GTConfig.gt_style must be one of {GT_STYLES}, got {self.gt_style!r}")
-        if self.classes != CLASS_NAMES:
-            raise ValueError(f"GTConfig.classes must be {CLASS_NAMES}, got {self.classes!r}")
+        if self.classes not in CLASS_SETS:
+            raise ValueError(
+                f"GTConfig.classes must be one of {CLASS_SETS} (ids never shift), "
+                f"got {self.classes!r}"
+            )
         if not (isinstance(self.resolution, int | float) and self.resolution > 0):
             raise ValueError(f"GTConfig.resolution must be > 0, got {self.resolution!r}")
         for name, extent in (("x", x_max - x_min), ("y", y_max - y_min)):
@@ -98,6 +107,11 @@ class GTConfig:
             raise ValueError(
                 f"GTConfig.thickness must be 1..{MAX_THICKNESS} px, got {self.thickness}"
             )
+
+    @property
+    def has_centerline(self) -> bool:
+        """Whether the optional class 3 is built (GT_SPEC rule 4 of each dataset)."""
+        return "centerline" in self.classes
 
     @property
     def raster_shape(self) -> tuple[int, int, int]:

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from mapdata.types import GTConfig, num_orderings
+from mapdata.types import ALL_CLASS_NAMES, CLASS_NAMES, GTConfig, MapClass, num_orderings
 
 
 def test_default_raster_shape_and_orderings() -> None:
@@ -50,6 +50,8 @@ def test_json_round_trip_and_hash_is_stable() -> None:
         ({"resolution": 0.7}, "resolution"),
         ({"thickness": 0}, "thickness"),
         ({"classes": ("divider",)}, "classes"),
+        ({"classes": ("divider", "ped_crossing", "centerline")}, "classes"),
+        ({"classes": ("centerline", "divider", "ped_crossing", "boundary")}, "classes"),
     ],
 )
 def test_bad_values_raise_naming_the_field(kwargs: dict, field: str) -> None:
@@ -60,3 +62,13 @@ def test_bad_values_raise_naming_the_field(kwargs: dict, field: str) -> None:
 def test_unknown_field_in_dict_is_rejected() -> None:
     with pytest.raises(ValueError, match="bogus"):
         GTConfig.from_dict({"bogus": 1})
+
+
+def test_centerline_is_opt_in_and_keeps_the_default_identity() -> None:
+    """Class 3 is off by default (the default hash is unchanged) and part of the identity."""
+    three, four = GTConfig(), GTConfig(classes=ALL_CLASS_NAMES)
+    assert three.classes == CLASS_NAMES and not three.has_centerline
+    assert four.has_centerline and four.raster_shape[0] == 4
+    assert ALL_CLASS_NAMES.index("centerline") == MapClass.CENTERLINE == 3
+    assert three.config_hash != four.config_hash
+    assert GTConfig.from_dict(four.to_dict()) == four

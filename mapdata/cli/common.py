@@ -18,7 +18,7 @@ from mapdata.run import (
     TaskConverter,
     run_conversion,
 )
-from mapdata.types import MAX_THICKNESS, GTConfig
+from mapdata.types import CLASS_SETS, MAX_THICKNESS, GTConfig
 
 
 class CacheConverter(TaskConverter, Protocol):
@@ -49,6 +49,15 @@ def parse_roi(text: str) -> tuple[float, float, float, float]:
     return values  # type: ignore[return-value]
 
 
+def parse_classes(text: str) -> tuple[str, ...]:
+    """A comma-separated class list, e.g. `divider,ped_crossing,boundary,centerline`."""
+    names = tuple(name.strip() for name in text.split(",") if name.strip())
+    if names not in CLASS_SETS:
+        choices = " or ".join(",".join(names) for names in CLASS_SETS)
+        raise argparse.ArgumentTypeError(f"bad --classes {text!r}: want {choices}")
+    return names
+
+
 def add_conversion_options(parser: argparse.ArgumentParser, default_origin: str) -> None:
     """The options every converter CLI shares (DESIGN.md, "Command-line contract")."""
     defaults = GTConfig()
@@ -75,6 +84,13 @@ def add_conversion_options(parser: argparse.ArgumentParser, default_origin: str)
     )
     group.add_argument("--fill-ped-crossing", action="store_true")
     group.add_argument("--merged-mask", action="store_true", help="one merged mask channel")
+    group.add_argument(
+        "--classes",
+        type=parse_classes,
+        default=defaults.classes,
+        help="map-element classes to build, by id order; add centerline for MapTRv2's fourth "
+        f"class (default: {','.join(defaults.classes)})",
+    )
     run = parser.add_argument_group("run")
     run.add_argument(
         "--workers", type=int, default=os.cpu_count() or 1, help="default: %(default)s"
@@ -100,6 +116,7 @@ def config_from_args(args: argparse.Namespace) -> GTConfig:
         thickness=args.thickness,
         fill_ped_crossing=args.fill_ped_crossing,
         merged_mask=args.merged_mask,
+        classes=args.classes,
     )
 
 
