@@ -1,9 +1,14 @@
 """Seeded synthetic MapSamples of realistic size, for the cache's tests and benchmark.
 
 Each sample looks like a real one to the storage layer: smooth polylines with noisy float
-mantissas (about 10 dividers, 2 closed crossings and 8 boundaries of ~30 vertices), 7 cameras,
-and the fixed-number points and mask the core's `make_sample` builds from them. Geometry rules
-are not the point here; the real GT comes from the converters.
+mantissas (about 10 dividers, 2 closed crossings and 8 boundaries of ~30 vertices, plus 6
+centerlines when the config has class 3), 7 cameras, and the fixed-number points and mask the
+core's `make_sample` builds from them. Geometry rules are not the point here; the real GT comes
+from the converters.
+
+Centerlines are drawn from a stream spawned off the sample's generator, after everything else:
+the three other classes, the poses and every later sample are the same as with the default
+three classes (only the config's mask channel count differs).
 """
 
 from __future__ import annotations
@@ -19,6 +24,8 @@ from mapdata.types import CameraRecord, GTConfig, MapClass, MapInstance, MapSamp
 # Dataset-neutral names: the cache layer stores whatever cameras a converter gives it.
 CAMERAS = tuple(f"camera_{i}" for i in range(7))
 LOCATION = "synthetic"
+# Centerlines per sample when the config has class 3 and `counts` gives three classes only.
+DEFAULT_CENTERLINES = 6
 
 
 def _smooth_line(rng: np.random.Generator, roi: tuple[float, ...], vertices: int) -> np.ndarray:
@@ -65,26 +72,23 @@ def synthetic_sample(
     timestamp_ns: int,
     dataset: str = "synthetic",
     split: str = "val",
-    counts: tuple[int, int, int] = (10, 2, 8),
+    counts: tuple[int, ...] = (10, 2, 8),
     vertices: int = 30,
     with_z: bool = True,
     with_mask: bool = True,
 ) -> MapSample:
-    """One sample with `counts` (dividers, crossings, boundaries) of about `vertices` vertices."""
+    """One sample with `counts` instances per class id (dividers, crossings, boundaries and,
+    for a config with centerlines, optionally centerlines) of about `vertices` vertices.
+
+    A config with centerlines and three counts gets DEFAULT_CENTERLINES centerlines; a
+    centerline count for a config without class 3 is a ValueError.
+    """
+    counts = _class_counts(config, counts)
+    centerline_rng = rng.spawn(1)[0] if len(counts) > MapClass.CENTERLINE else None
     instances: list[MapInstance] = []
-    for class_id, count in zip(MapClass, counts, strict=True):
+    for class_id, count in zip(MapClass, counts[: MapClass.CENTERLINE], strict=False):
         for _ in range(count):
-            k = max(2, int(rng.integers(vertices // 2, vertices * 3 // 2 + 1)))
-            is_ring = class_id == MapClass.PED_CROSSING
-            xy = _ring(rng, config.roi, k) if is_ring else _smooth_line(rng, config.roi, k)
-            z = (
-                rng.normal(0.0, 0.3) + np.cumsum(rng.normal(0.0, 0.01, k))
-                if with_z
-                else np.zeros(k)
-            )
-            if is_ring:
-                z[-1] = z[0]
-            instances.append(MapInstance(class_id, np.column_stack([xy, z]), is_ring))
+            instances.append(_instance(rng, config, class_id, vertices, with_z))
     yaw = rng.uniform(-np.pi, np.pi)
     global_from_ego = np.eye(4)
     global_from_ego[:3, :3] = [
@@ -93,6 +97,11 @@ def synthetic_sample(
         [0, 0, 1],
     ]
     global_from_ego[:3, 3] = rng.uniform(-2000, 2000, 3)
+    if centerline_rng is not None:
+        for _ in range(counts[MapClass.CENTERLINE]):
+            instances.append(
+                _instance(centerline_rng, config, MapClass.CENTERLINE, vertices, with_z)
+            )
     cameras = [
         CameraRecord(
             name,
@@ -119,6 +128,31 @@ def synthetic_sample(
         config=config,
     )
     return sample if with_mask else replace(sample, mask=None)
+
+
+def _class_counts(config: GTConfig, counts: tuple[int, ...]) -> tuple[int, ...]:
+    """Instances per class id: three classes, or four when the config has centerlines."""
+    counts = tuple(int(c) for c in counts)
+    if len(counts) not in (3, 4) or min(counts, default=0) < 0:
+        raise ValueError(f"counts must be 3 or 4 non-negative numbers, got {counts}")
+    if len(counts) == 4 and counts[MapClass.CENTERLINE] and not config.has_centerline:
+        raise ValueError(f"counts {counts} has centerlines but the config's classes do not")
+    if config.has_centerline and len(counts) == 3:
+        return (*counts, DEFAULT_CENTERLINES)
+    return counts if config.has_centerline else counts[: MapClass.CENTERLINE]
+
+
+def _instance(
+    rng: np.random.Generator, config: GTConfig, class_id: MapClass, vertices: int, with_z: bool
+) -> MapInstance:
+    """One instance of about `vertices` vertices: a closed ring for a crossing, else a line."""
+    k = max(2, int(rng.integers(vertices // 2, vertices * 3 // 2 + 1)))
+    is_ring = class_id == MapClass.PED_CROSSING
+    xy = _ring(rng, config.roi, k) if is_ring else _smooth_line(rng, config.roi, k)
+    z = rng.normal(0.0, 0.3) + np.cumsum(rng.normal(0.0, 0.01, k)) if with_z else np.zeros(k)
+    if is_ring:
+        z[-1] = z[0]
+    return MapInstance(class_id, np.column_stack([xy, z]), is_ring)
 
 
 def synthetic_samples(
