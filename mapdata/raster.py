@@ -57,7 +57,9 @@ def rasterize(
     closed: Sequence[bool] | np.ndarray,
     config: GTConfig,
 ) -> np.ndarray:
-    """uint8 [C, H, W] mask with 0/1 values; channel = class id (or one merged channel).
+    """uint8 [C, H, W] mask with 0/1 values; channel = class id (or one merged channel), so
+    a four-class config (centerlines) has four channels; a class id without a channel in
+    `config` is a ValueError.
 
     Lines are drawn `config.thickness` px wide (a 1-px sub-pixel line widened by a disk).
     Filled crossings are filled after widening, so a fill is exact and its outline is wide.
@@ -88,6 +90,11 @@ def rasterize_flat(
     canvas = np.zeros((channels, height + 2 * pad, width + 2 * pad), dtype=np.uint8)
     classes = np.asarray(classes)
     closed = np.asarray(closed, dtype=bool)
+    if not config.merged_mask and (classes.min() < 0 or classes.max() >= channels):
+        bad = int(classes[(classes < 0) | (classes >= channels)][0])
+        raise ValueError(
+            f"class id {bad} has no mask channel: the config's classes are {config.classes}"
+        )
     # One vectorized transform for all vertices, then slice back into per-instance views.
     ends = np.cumsum(lengths).tolist()
     pixels = _fixed_point(vertices, config, pad)

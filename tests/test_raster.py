@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mapdata.raster import rasterize, to_pixels
-from mapdata.types import GTConfig, MapClass
+from mapdata.types import ALL_CLASS_NAMES, GTConfig, MapClass
 from tests.strategies import polylines, rings
 
 SMALL = GTConfig(roi=(0.0, 0.0, 3.0, 3.0), resolution=1.0, thickness=1)
@@ -64,9 +65,14 @@ def test_empty_input_gives_zero_mask() -> None:
 )
 def test_lit_pixels_are_near_the_line_and_in_its_class_channel(item, class_id, thickness) -> None:
     line, closed = item
-    config = GTConfig(roi=(-60.0, -60.0, 60.0, 60.0), resolution=0.5, thickness=thickness)
+    config = GTConfig(
+        roi=(-60.0, -60.0, 60.0, 60.0),
+        resolution=0.5,
+        thickness=thickness,
+        classes=ALL_CLASS_NAMES,
+    )
     mask = rasterize([class_id], [line], [closed], config)
-    others = [c for c in range(3) if c != class_id]
+    others = [c for c in range(len(MapClass)) if c != class_id]
     assert mask[others].sum() == 0
     rows, cols = np.nonzero(mask[class_id])
     assert len(rows) > 0
@@ -74,3 +80,25 @@ def test_lit_pixels_are_near_the_line_and_in_its_class_channel(item, class_id, t
     centres = shapely.points(np.stack([cols, rows], axis=1).astype(np.float64))
     distance = shapely.distance(centres, pixel_line)
     assert distance.max() <= thickness / 2 + 1.0
+
+
+def test_centerline_has_its_own_channel_and_joins_the_merged_mask() -> None:
+    """Channel k is class k: a four-class config has a fourth channel for centerlines, which
+    holds exactly what a divider on the same line would light in channel 0."""
+    line = np.array([[-20.0, 3.0], [25.0, -4.0]])
+    four = GTConfig(classes=ALL_CLASS_NAMES)
+    mask = rasterize([MapClass.CENTERLINE], [line], [False], four)
+    assert mask.shape == (4, 200, 100) and four.raster_shape == (4, 200, 100)
+    assert mask[:3].sum() == 0 and mask[3].sum() > 0
+    as_divider = rasterize([MapClass.DIVIDER], [line], [False], four)
+    assert np.array_equal(mask[3], as_divider[0])
+    merged = rasterize(
+        [MapClass.CENTERLINE], [line], [False], GTConfig(classes=ALL_CLASS_NAMES, merged_mask=True)
+    )
+    assert merged.shape == (1, 200, 100) and np.array_equal(merged[0], mask[3])
+
+
+def test_class_without_a_channel_is_named() -> None:
+    line = np.array([[0.0, 0.0], [10.0, 0.0]])
+    with pytest.raises(ValueError, match="class id 3 has no mask channel"):
+        rasterize([0, MapClass.CENTERLINE], [line, line], [False, False], GTConfig())
