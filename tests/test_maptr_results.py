@@ -11,12 +11,14 @@ import numpy as np
 import pytest
 
 from mapdata.cache.reader import MapCache
+from mapdata.cache.writer import CacheWriter
 from mapdata.cli.evaluate_map import main as evaluate_main
 from mapdata.cli.import_maptr_results import main as import_main
 from mapdata.compat import MapTRInstanceLines
 from mapdata.compat.maptr_results import gt_frame_from_maptr, sample_id_of_token
 from mapdata.eval.predictions import read_predictions
-from mapdata.types import CLASS_NAMES
+from mapdata.synthetic.cache_samples import synthetic_samples
+from mapdata.types import ALL_CLASS_NAMES, CLASS_NAMES, GTConfig, MapClass
 from tests.maptr_caches import write_av2_cache, write_nuscenes_cache
 
 
@@ -185,3 +187,40 @@ def test_malformed_json_and_skipped_classes_are_reported(
     summary = capsys.readouterr().out.strip().splitlines()[-1]
     assert "skipped 1 predictions (centerline: 1)" in summary
     assert "1 GT samples without a result record" in summary
+
+
+def test_centerlines_import_as_class_3_into_a_four_class_cache(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """MapTRv2's centerline (`cls_name` "centerline" or `type` 3) is our class 3 when the GT
+    cache has it; the round trip then scores mAP 1 over the four classes."""
+    config = GTConfig(classes=ALL_CLASS_NAMES)
+    gt_dir = tmp_path / "av2-four"
+    samples = synthetic_samples(3, config, seed=4, dataset="av2", counts=(2, 1, 1, 2))
+    with CacheWriter(gt_dir, config, "av2", "val") as writer:
+        for sample in samples:
+            writer.add(sample)
+    results = []
+    for sample in samples:
+        vectors = []
+        for index, (label, line) in enumerate(
+            zip(sample.instance_class.tolist(), sample.instance_polyline, strict=True)
+        ):
+            vector = dict(pts=line.tolist(), type=label, confidence_level=0.8)
+            if index % 2:  # the other half by `type` alone
+                vector["cls_name"] = ALL_CLASS_NAMES[label]
+            vectors.append(vector)
+        token = f"{sample.scene_id}_{sample.timestamp_ns}"
+        results.append(dict(sample_token=token, vectors=vectors))
+    document = tmp_path / "results.json"
+    document.write_text(json.dumps({"results": results}))
+    pred = tmp_path / "pred.parquet"
+    assert import_main(["--results", str(document), "--gt", str(gt_dir), "--out", str(pred)]) == 0
+    imported = read_predictions(pred)
+    for sample in samples:
+        assert imported[sample.sample_id][0].tolist() == sample.instance_class.tolist()
+    assert sample.instance_class.tolist().count(MapClass.CENTERLINE) == 2
+    out_json = tmp_path / "ap.json"
+    assert evaluate_main(["--gt", str(gt_dir), "--pred", str(pred), "--json", str(out_json)]) == 0
+    ap = json.loads(out_json.read_text())
+    assert list(ap["ap"]) == list(ALL_CLASS_NAMES) and ap["mAP_1"] == 1.0

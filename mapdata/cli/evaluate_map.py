@@ -2,8 +2,13 @@
 
     evaluate_map --gt CACHE_DIR --pred PRED.parquet [--thresholds 0.2,0.5,1.0,1.5]
                  [--json OUT] [--workers N] [--interval K] [--interval-scope split|scene]
+                 [--classes divider,ped_crossing,boundary]
 
 Prints a table (AP per class per threshold, mAP_1, mAP_2) and writes the JSON of DESIGN.md.
+Scores every class of the GT cache (its config's classes; four with centerlines), mAP over
+those; a prediction of a class the cache lacks exits 2 naming it. `--classes` scores only
+the named classes (each must be in the cache) and ignores the predictions of every other
+class (one note with their counts by class).
 Predictions for cache frames outside the --interval selection are ignored (one note); GT
 frames without predictions count as missed (one warning with their count); an empty GT cache,
 a predictions file without rows, or predictions for frames not in the cache exit 2.
@@ -23,7 +28,8 @@ from mapdata.errors import InputError
 from mapdata.eval import DEFAULT_THRESHOLDS, evaluate
 from mapdata.eval.gt import read_gt
 from mapdata.eval.predictions import read_predictions
-from mapdata.eval.selection import align_predictions
+from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
+from mapdata.types import ALL_CLASS_NAMES
 
 
 def parse_thresholds(text: str) -> tuple[float, ...]:
@@ -37,6 +43,17 @@ def parse_thresholds(text: str) -> tuple[float, ...]:
             f"bad --thresholds {text!r}: want distinct finite metres > 0, e.g. 0.5,1.0,1.5"
         )
     return values
+
+
+def parse_class_names(text: str) -> tuple[str, ...]:
+    """`divider,boundary` -> ('divider', 'boundary'): distinct known class names."""
+    names = tuple(part.strip() for part in text.split(","))
+    unknown = [name for name in names if name not in ALL_CLASS_NAMES]
+    if unknown or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(
+            f"bad --classes {text!r}: want distinct names of {','.join(ALL_CLASS_NAMES)}"
+        )
+    return names
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -66,6 +83,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="split: every k-th frame of the whole split sorted by timestamp (MapTRv2's "
         "protocol); scene: every k-th frame of each scene; default split",
     )
+    parser.add_argument(
+        "--classes",
+        type=parse_class_names,
+        default=None,
+        help="score only these classes (comma-separated, each in the GT cache; mAP over them) "
+        "and ignore predictions of any other class; default: every class of the GT cache",
+    )
     return parser
 
 
@@ -81,6 +105,20 @@ def main(argv: list[str] | None = None) -> int:
     try:
         gt = read_gt(args.gt, interval=args.interval, interval_scope=args.interval_scope)
         aligned = align_predictions(gt, read_predictions(args.pred), str(args.gt), str(args.pred))
+        classes = _scored_classes(args.classes, gt.classes, str(args.gt))
+        predictions = aligned.predictions
+        if args.classes is None:
+            check_classes(predictions, classes, str(args.gt), str(args.pred))
+        else:
+            restricted = restrict_classes(predictions, classes)
+            predictions = restricted.predictions
+            if restricted.dropped:
+                counts = ", ".join(f"{n} {name}" for name, n in restricted.dropped.items())
+                print(
+                    f"evaluate_map: note: ignored {sum(restricted.dropped.values())} predictions "
+                    f"of classes outside --classes ({counts})",
+                    file=sys.stderr,
+                )
         selection = f"--interval {args.interval} --interval-scope {args.interval_scope}"
         if aligned.ignored:
             print(
@@ -96,8 +134,9 @@ def main(argv: list[str] | None = None) -> int:
             )
         result = evaluate(
             gt.frames,
-            aligned.predictions,
+            predictions,
             args.thresholds,
+            classes=classes,
             workers=args.workers,
             progress=True,
             gt_source=str(args.gt),
@@ -120,6 +159,24 @@ def main(argv: list[str] | None = None) -> int:
         f"mAP_1 {result.mAP_1:.4f}, mAP_2 {result.mAP_2:.4f}"
     )
     return 0
+
+
+def _scored_classes(
+    requested: tuple[str, ...] | None, cache_classes: tuple[str, ...], gt_source: str
+) -> tuple[str, ...]:
+    """The classes to score, in id order: the cache's, or the requested ones (InputError
+    naming one the cache lacks)."""
+    if requested is None:
+        return cache_classes
+    missing = [name for name in requested if name not in cache_classes]
+    if missing:
+        raise InputError(
+            gt_source,
+            None,
+            f"--classes names {','.join(missing)}, which the GT cache does not have "
+            f"(its classes: {','.join(cache_classes)})",
+        )
+    return tuple(name for name in ALL_CLASS_NAMES if name in requested)
 
 
 def run() -> None:

@@ -5,7 +5,9 @@ The baseline's `_format_bbox` writes `{"meta": ..., "results": [{"sample_token":
 "confidence_level": float}, ...]}, ...]}`, points in metres in MapTR's axes. This module maps
 each record to a sample id of a GT cache (nuScenes: the sample token itself; AV2: the token
 `"{log_id}_{timestamp_ns}"` the baseline's converter builds, to `"{log_id}/{timestamp_ns}"`),
-each class to our id (by `cls_name` when present, else `type`), and the points to the cache's
+each class to our id (by `cls_name` when present, else `type`; a class the GT cache's config
+lacks, such as MapTRv2's centerline against a three-class cache, is an error or skipped and
+counted), and the points to the cache's
 GT frame (nuScenes (x right, y forward) -> (x forward, y left); AV2 unchanged, z dropped).
 Anything else is an InputError naming the file, the record and the problem.
 """
@@ -25,7 +27,7 @@ from tqdm import tqdm
 from mapdata.cache.reader import MapCache
 from mapdata.errors import InputError
 from mapdata.eval.evaluator import PredFrame
-from mapdata.types import CLASS_NAMES
+from mapdata.types import ALL_CLASS_NAMES
 
 
 @dataclass(frozen=True)
@@ -33,8 +35,9 @@ class ImportedResults:
     """Predictions by sample id (in the results file's order), and what was left out.
 
     `skipped_by_class` counts predictions of classes the cache does not hold (e.g. MapTRv2's
-    centerline), only when the import was asked to skip them; `gt_without_result` counts GT
-    samples no record mentions (the baseline evaluates AV2 on every 4th frame, for one).
+    centerline against a three-class cache), only when the import was asked to skip them;
+    `gt_without_result` counts GT samples no record mentions (the baseline evaluates AV2 on
+    every 4th frame, for one).
     """
 
     predictions: dict[str, PredFrame]
@@ -82,6 +85,7 @@ def import_maptr_results(
     cache = MapCache(gt_dir, columns=["sample_id"])
     dataset = _layout_dataset(str(cache.manifest.get("dataset", "")), str(gt_dir))
     known_ids = set(cache.sample_ids)
+    classes = cache.config.classes
     records = _records(_load_json(path), path)
     predictions: dict[str, PredFrame] = {}
     skipped: dict[str, int] = {}
@@ -106,7 +110,7 @@ def import_maptr_results(
         if not isinstance(vectors, list):
             raise InputError(path, where, "'vectors' must be a list")
         predictions[sample_id] = _frame(
-            vectors, dataset, path, where, skipped if skip_unknown_classes else None
+            vectors, dataset, classes, path, where, skipped if skip_unknown_classes else None
         )
     return ImportedResults(
         predictions, dataset, dict(sorted(skipped.items())), len(known_ids - set(predictions))
@@ -145,6 +149,7 @@ def _records(document: Any, path: str) -> list[Any]:
 def _frame(
     vectors: Iterable[Any],
     dataset: str,
+    known: tuple[str, ...],
     path: str,
     where: str,
     skipped: dict[str, int] | None,
@@ -156,13 +161,13 @@ def _frame(
         at = f"{where} vector {index}"
         if not isinstance(vector, dict):
             raise InputError(path, at, "a vector must be a JSON object")
-        class_id, name = _class_of(vector, path, at)
+        class_id, name = _class_of(vector, known, path, at)
         if class_id is None:
             if skipped is None:
                 raise InputError(
                     path,
                     at,
-                    f"class {name!r} is not one of the cache's {list(CLASS_NAMES)} "
+                    f"class {name!r} is not one of the cache's {list(known)} "
                     "(--skip-unknown-classes drops and counts such predictions)",
                 )
             skipped[name] = skipped.get(name, 0) + 1
@@ -177,20 +182,25 @@ def _frame(
     )
 
 
-def _class_of(vector: dict[str, Any], path: str, at: str) -> tuple[int | None, str]:
-    """(our class id or None when unknown, its name): by `cls_name`, which holds whatever the
-    model's config ordered its classes as, else by `type` as an index of our classes."""
+def _class_of(
+    vector: dict[str, Any], known: tuple[str, ...], path: str, at: str
+) -> tuple[int | None, str]:
+    """(our class id or None when the cache's classes `known` lack it, its name): by
+    `cls_name`, which holds whatever the model's config ordered its classes as, else by
+    `type` as a class id (MapTRv2's labels are ours: centerline is 3)."""
     name = vector.get("cls_name")
     if name is not None:
         if not isinstance(name, str):
             raise InputError(path, at, f"'cls_name' must be a string, got {name!r}")
-        return (CLASS_NAMES.index(name) if name in CLASS_NAMES else None), name
+        return (ALL_CLASS_NAMES.index(name) if name in known else None), name
     label = vector.get("type")
     if isinstance(label, bool) or not isinstance(label, int):
         raise InputError(path, at, f"needs 'cls_name' or an integer 'type', got {label!r}")
     if label < 0:
         raise InputError(path, at, f"'type' {label} is negative")
-    return (label if label < len(CLASS_NAMES) else None), f"type {label}"
+    if label < len(ALL_CLASS_NAMES) and ALL_CLASS_NAMES[label] in known:
+        return label, ALL_CLASS_NAMES[label]
+    return None, f"type {label}"
 
 
 def _score_of(vector: dict[str, Any], path: str, at: str) -> float:

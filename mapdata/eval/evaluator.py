@@ -25,7 +25,7 @@ from mapdata.eval.ap import (
 )
 from mapdata.eval.matching import LineSet, greedy_true_positives, nearest_gt
 from mapdata.eval.resample import EVAL_NUM_POINTS, resample_flat_xy
-from mapdata.types import CLASS_NAMES
+from mapdata.types import ALL_CLASS_NAMES, CLASS_NAMES
 
 # (classes int [N], polylines: N arrays [K >= 2, >= 2], x/y used)
 GTFrame = tuple[np.ndarray, Sequence[np.ndarray]]
@@ -70,6 +70,7 @@ def evaluate(
     pred: Mapping[str, PredFrame],
     thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
     *,
+    classes: Sequence[str] = CLASS_NAMES,
     workers: int = 1,
     progress: bool = False,
     gt_source: str = "<gt>",
@@ -77,11 +78,15 @@ def evaluate(
 ) -> EvalResult:
     """AP per class and threshold, mAP_1 and mAP_2 (GT_SPEC, "Evaluation").
 
-    `thresholds` chooses the AP columns of the result; mAP_1 and mAP_2 always use their own
-    sets. Predictions for a sample id absent from `gt` raise InputError naming it; a GT frame
+    `classes` names the scored classes (a GT cache's `config.classes`, or a subset): AP for
+    each, mAPs over them. GT of other classes is not scored; a prediction of another class is
+    an InputError naming it (`evaluate_map --classes` drops those first). `thresholds`
+    chooses the AP columns of the result; mAP_1 and mAP_2 always use their own sets.
+    Predictions for a sample id absent from `gt` raise InputError naming it; a GT frame
     without predictions counts its GT as missed. `gt_source` / `pred_source` name the inputs
     in error messages (the CLI passes the file paths).
     """
+    scored = scored_class_ids(classes)
     requested = _check_thresholds(thresholds)
     evaluated = tuple(sorted(set(requested) | set(MAP1_THRESHOLDS) | set(MAP2_THRESHOLDS)))
     unknown = sorted(set(pred) - set(gt))
@@ -94,14 +99,26 @@ def evaluate(
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     sample_ids = sorted(gt)
-    batches = _batches(gt, pred, sample_ids, np.asarray(evaluated), gt_source, pred_source)
+    batches = _batches(gt, pred, sample_ids, np.asarray(evaluated), scored, gt_source, pred_source)
     num_batches = -(-len(sample_ids) // FRAMES_PER_BATCH)
     outcomes: list[_BatchOutcome] = []
     with tqdm(total=num_batches, desc="evaluate", unit="batch", disable=not progress) as bar:
         for outcome in _run(batches, workers):
             outcomes.append(outcome)
             bar.update()
-    return _summarize(outcomes, evaluated, requested, len(sample_ids))
+    return _summarize(outcomes, scored, evaluated, requested, len(sample_ids))
+
+
+def scored_class_ids(classes: Sequence[str]) -> tuple[int, ...]:
+    """Class ids of `classes` (names of ALL_CLASS_NAMES), in id order; ValueError when one is
+    unknown, repeated, or none is given."""
+    names = tuple(classes)
+    unknown = [name for name in names if name not in ALL_CLASS_NAMES]
+    if unknown or not names or len(set(names)) != len(names):
+        raise ValueError(
+            f"classes must be distinct names of {list(ALL_CLASS_NAMES)}, got {list(names)}"
+        )
+    return tuple(sorted(ALL_CLASS_NAMES.index(name) for name in names))
 
 
 def _check_thresholds(thresholds: Sequence[float]) -> tuple[float, ...]:
@@ -155,6 +172,7 @@ def _batches(
     pred: Mapping[str, PredFrame],
     sample_ids: list[str],
     thresholds: np.ndarray,
+    scored: tuple[int, ...],
     gt_source: str,
     pred_source: str,
 ) -> Iterator[_Batch]:
@@ -170,13 +188,21 @@ def _batches(
             [frame for frame, _ in with_pred],
             pred_source,
             "prediction",
+            scored,
         )
         for sid, score, (classes, _, _) in zip(
             pred_ids, scores, (pred[sid] for sid in pred_ids), strict=True
         ):
             _check_scores(score, len(classes), sid, pred_source)
         yield _Batch(
-            gt=_lines([gt[sid] for sid in ids], ids, frames, gt_source, "GT"),
+            gt=_lines(
+                [gt[sid] for sid in ids],
+                ids,
+                frames,
+                gt_source,
+                "GT",
+                tuple(range(len(ALL_CLASS_NAMES))),
+            ),
             pred=pred_lines,
             pred_score=np.concatenate([np.zeros(0), *scores]),
             thresholds=thresholds,
@@ -189,8 +215,10 @@ def _lines(
     frames: list[int],
     source: str,
     what: str,
+    allowed: tuple[int, ...],
 ) -> _Lines:
-    """Validate and join the (classes, polylines) of some frames into one `_Lines`.
+    """Validate and join the (classes, polylines) of some frames into one `_Lines`; class ids
+    must be among `allowed`.
 
     Checks run on the joined arrays; only when one fails are frames looked at one by one to
     name the sample and the element.
@@ -212,14 +240,14 @@ def _lines(
 
     if not np.issubdtype(class_id.dtype, np.integer):
         raise InputError(source, None, f"{what} classes must be integers, got {class_id.dtype}")
-    bad = np.flatnonzero((class_id < 0) | (class_id >= len(CLASS_NAMES)))
+    bad = np.flatnonzero(~np.isin(class_id, allowed))
     if len(bad):
         sid, index = where(int(bad[0]))
         raise InputError(
             source,
             sid,
-            f"{what} {index}: class id {int(class_id[bad[0]])} is not one of "
-            f"0..{len(CLASS_NAMES) - 1} {CLASS_NAMES}",
+            f"{what} {index}: {describe_class(int(class_id[bad[0]]))} is not among the "
+            f"classes {_named(allowed)}",
         )
     counts = np.fromiter(map(len, polylines), np.int64, len(polylines))
     short = np.flatnonzero(counts < 2)
@@ -240,6 +268,17 @@ def _lines(
         counts=counts,
         vertices=vertices,
     )
+
+
+def describe_class(class_id: int) -> str:
+    """'class id 3 (centerline)', or 'class id 7' for an id no class has."""
+    if 0 <= class_id < len(ALL_CLASS_NAMES):
+        return f"class id {class_id} ({ALL_CLASS_NAMES[class_id]})"
+    return f"class id {class_id}"
+
+
+def _named(class_ids: Sequence[int]) -> str:
+    return ", ".join(f"{i} {ALL_CLASS_NAMES[i]}" for i in class_ids)
 
 
 def _join_vertices(
@@ -276,6 +315,7 @@ def _check_scores(score: np.ndarray, num_classes: int, sample_id: str, source: s
 
 def _summarize(
     outcomes: list[_BatchOutcome],
+    scored: tuple[int, ...],
     evaluated: tuple[float, ...],
     requested: tuple[float, ...],
     num_samples: int,
@@ -292,7 +332,8 @@ def _summarize(
     all_ap: dict[str, dict[float, float]] = {}
     num_gt: dict[str, int] = {}
     num_pred: dict[str, int] = {}
-    for class_index, name in enumerate(CLASS_NAMES):
+    for class_index in scored:
+        name = ALL_CLASS_NAMES[class_index]
         mine = np.flatnonzero(class_id == class_index)
         # Pooled ranking: score descending; ties by sample id order, then position in frame.
         order = mine[np.lexsort((rank[mine], frame[mine], -score[mine]))]

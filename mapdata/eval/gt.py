@@ -22,10 +22,12 @@ GT_COLUMNS = ("sample_id", "instance_class", "instance_polyline")
 
 @dataclass(frozen=True)
 class GTSelection:
-    """The evaluated GT frames, and the ids of every frame of the cache (selected or not)."""
+    """The evaluated GT frames, the ids of every frame of the cache (selected or not), and the
+    cache's classes (its config's: the classes `evaluate_map` scores by default)."""
 
     frames: dict[str, GTFrame]
     cache_ids: frozenset[str]
+    classes: tuple[str, ...]
 
 
 def load_gt(
@@ -42,8 +44,8 @@ def load_gt(
 def read_gt(
     cache_dir: str | Path, *, interval: int = 1, interval_scope: str = "split"
 ) -> GTSelection:
-    """`load_gt`'s frames and the cache's frame ids. The reader already refuses a cache with
-    a repeated sample id."""
+    """`load_gt`'s frames, the cache's frame ids and classes. The reader already refuses a
+    cache with a repeated sample id."""
     path = str(cache_dir)
     cache = MapCache(
         cache_dir, interval=interval, interval_scope=interval_scope, columns=list(GT_COLUMNS)
@@ -64,4 +66,4 @@ def read_gt(
     classes = np.split(class_id, class_start[1:-1])
     polylines = lines.split_rows(2)
     frames = {sid: (classes[row], polylines[row]) for row, sid in enumerate(sample_ids)}
-    return GTSelection(frames, frozenset(cache.all_sample_ids))
+    return GTSelection(frames, frozenset(cache.all_sample_ids), cache.config.classes)

@@ -24,7 +24,7 @@ from mapdata.eval.columns import (
     string_column,
 )
 from mapdata.eval.evaluator import PredFrame
-from mapdata.types import CLASS_NAMES
+from mapdata.types import ALL_CLASS_NAMES
 
 PREDICTIONS_SCHEMA = pa.schema(
     [
@@ -51,9 +51,11 @@ def write_predictions(path: str | Path, predictions: Mapping[str, PredFrame]) ->
         if class_id.size and (
             not np.issubdtype(class_id.dtype, np.integer)
             or class_id.min() < 0
-            or class_id.max() >= len(CLASS_NAMES)
+            or class_id.max() >= len(ALL_CLASS_NAMES)
         ):
-            raise ValueError(f"sample {sample_id!r}: class ids must be 0..{len(CLASS_NAMES) - 1}")
+            raise ValueError(
+                f"sample {sample_id!r}: class ids must be 0..{len(ALL_CLASS_NAMES) - 1}"
+            )
         classes.append(class_id.astype(np.int8))
         scores.append(np.asarray(pred_score, np.float32))
         per_row.append(len(polylines))
@@ -151,14 +153,14 @@ def _check_values(
         row = int(np.searchsorted(starts, position, side="right") - 1)
         return sample_ids[row], position - int(starts[row])
 
-    bad_class = np.flatnonzero((class_id < 0) | (class_id >= len(CLASS_NAMES)))
+    bad_class = np.flatnonzero((class_id < 0) | (class_id >= len(ALL_CLASS_NAMES)))
     if len(bad_class):
         sample_id, index = row_of(int(bad_class[0]), class_start)
         raise InputError(
             path,
             sample_id,
             f"prediction {index}: class id {class_id[bad_class[0]]} is not one "
-            f"of 0..{len(CLASS_NAMES) - 1} {CLASS_NAMES}",
+            f"of 0..{len(ALL_CLASS_NAMES) - 1} {ALL_CLASS_NAMES}",
         )
     bad_score = np.flatnonzero(~np.isfinite(score))
     if len(bad_score):
