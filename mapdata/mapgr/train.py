@@ -272,8 +272,13 @@ def _train(config: TrainConfig, resume: bool) -> TrainResult:
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     train_data = CacheData(config.data)
-    # The model predicts as many points as the cache holds per instance.
-    config = replace(config, model=replace(config.model, num_points=train_data.num_points))
+    # The model predicts as many points and classes as the cache holds per instance.
+    model = replace(
+        config.model,
+        num_points=train_data.num_points,
+        num_classes=len(train_data.config.classes),
+    )
+    config = replace(config, model=model)
     val_data = CacheData(config.val_data, config.val_interval) if config.val_data else None
     if val_data is not None and val_data.config.config_hash != train_data.config.config_hash:
         raise InputError(config.val_data, None, "validation cache has another GT config")
@@ -411,5 +416,5 @@ def _validate(
     predictions = predict_dataset(model, data, config, device)
     path = out / "predictions" / f"step_{step:07d}.parquet"
     frames = save_predictions(predictions, path)
-    result = evaluate_predictions(data.eval_gt(), frames, str(path))
+    result = evaluate_predictions(data.eval_gt(), frames, str(path), data.config.classes)
     return {"step": step, "predictions": str(path.relative_to(out)), **result}

@@ -26,7 +26,11 @@ def save_predictions(predictions: Sequence[SamplePrediction], path: Path) -> dic
 
 
 def evaluate_predictions(
-    gt: Mapping[str, GTFrame], frames: Mapping[str, PredFrame], source: str
+    gt: Mapping[str, GTFrame],
+    frames: Mapping[str, PredFrame],
+    source: str,
+    classes: Sequence[str],
 ) -> dict[str, Any]:
-    """{"ap": per class per threshold, "mAP_1", "mAP_2", "num_samples"} (evaluate_map's JSON)."""
-    return evaluate(gt, frames, pred_source=source).to_json_dict()
+    """{"ap": per class per threshold, "mAP_1", "mAP_2", "num_samples"} (evaluate_map's JSON)
+    over `classes` (the cache's)."""
+    return evaluate(gt, frames, classes=classes, pred_source=source).to_json_dict()
