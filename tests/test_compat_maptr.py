@@ -9,7 +9,7 @@ import pytest
 
 from mapdata.compat.maptr import maptr_layout, maptr_mask, maptr_targets
 from mapdata.sample import make_sample
-from mapdata.types import PAD_VALUE, GTConfig, MapClass, MapInstance, MapSample
+from mapdata.types import ALL_CLASS_NAMES, PAD_VALUE, GTConfig, MapClass, MapInstance, MapSample
 
 CONFIG = GTConfig()
 
@@ -111,3 +111,23 @@ def test_mask_matches_ours_up_to_axes_and_truncation(dataset: str) -> None:
     assert iou > 0.5
     # Their OpenCV thick lines are wider than our disk-widened ones: ours lie inside theirs.
     assert (ours_in_their_axes & theirs).sum() >= 0.9 * ours_in_their_axes.sum()
+
+
+def test_centerline_is_label_3_forward_only_in_maptr_v2() -> None:
+    """A four-class sample: the centerline comes last with label 3 (MapTRv2's CLASS2LABEL);
+    MapTRv2's `_v2` keeps only its forward ordering, v4 ("full") both; the one-channel mask
+    draws it."""
+    four = dataclasses.replace(CONFIG, classes=ALL_CLASS_NAMES)
+    centerline = MapInstance(MapClass.CENTERLINE, np.array([[-20.0, 6.0], [20.0, 6.0]]))
+    sample = _sample("av2", [centerline, DIVIDER], four)
+    targets = maptr_targets(sample, four)
+    assert targets.labels.tolist() == [0, 3]
+    lane = targets.orderings[1].numpy()
+    assert (lane[0] != PAD_VALUE).all() and (lane[1:] == PAD_VALUE).all()
+    np.testing.assert_allclose(lane[0, [0, -1]], [[-20.0, 6.0], [20.0, 6.0]], atol=1e-5)
+    divider = targets.orderings[0].numpy()
+    assert (divider[:2] != PAD_VALUE).all() and (divider[2:] == PAD_VALUE).all()
+    full = maptr_targets(sample, four, ordering="full").orderings[1].numpy()
+    np.testing.assert_array_equal(full[1], full[0][::-1])
+    without = maptr_targets(_sample("av2", [DIVIDER], four), four)
+    assert targets.mask.sum() > without.mask.sum()

@@ -1,9 +1,11 @@
 """A cached sample as MapTRv2's data pipeline hands it to its head.
 
 MapTRv2 (hustvl/MapTR, maptrv2 configs) gives its head, per sample: `gt_labels_3d` (class ids,
-grouped by class in the order divider, ped_crossing, boundary), the `maptr_v2` orderings
+grouped by class in the order divider, ped_crossing, boundary, centerline: label 3, the
+baseline's `CLASS2LABEL`, is our class id 3), the `maptr_v2` orderings
 (`LiDARInstanceLines.shift_fixed_num_sampled_points_v2`: [N, num_points - 1, num_points, 2],
-metric, clamped to the patch, padded with -10000) in that code base's axes, and a one-channel
+metric, clamped to the patch, padded with -10000; a centerline gets its forward ordering only,
+as the baseline's `_v2` special-cases label 3) in that code base's axes, and a one-channel
 BEV mask drawn with truncated integer pixel coordinates. docs/cache.md lists every difference
 from our own masks. Our orderings are deterministic where the baseline samples ring rotations
 at random (GT_SPEC's FIX).
@@ -18,7 +20,7 @@ import numpy as np
 import torch
 
 from mapdata.permute import permute
-from mapdata.types import ORDERINGS, PAD_VALUE, GTConfig, MapSample
+from mapdata.types import ORDERINGS, PAD_VALUE, GTConfig, MapClass, MapSample
 
 # MapTRv2's thickness of the auxiliary BEV mask lines (VectorizedLocalMap's default).
 MAPTR_MASK_THICKNESS = 3
@@ -103,7 +105,10 @@ def maptr_targets(
     ordering: str = "maptr_v2",
 ) -> MapTRTargets:
     """What MapTRv2's pipeline hands its head for this cached sample (2D). `ordering` is the
-    orderings mode (MapTRv2's own is maptr_v2; "full" gives P = 2 (num_points - 1))."""
+    orderings mode (MapTRv2's own is maptr_v2, where a centerline keeps only its forward
+    ordering; "full", the baseline's v4, gives P = 2 (num_points - 1) and both directions).
+    The mask is one channel of every instance, centerlines included (the baseline's
+    one-class `aux_seg` mask draws every kept instance)."""
     if ordering not in ORDERINGS:
         raise ValueError(f"ordering must be one of {ORDERINGS}, got {ordering!r}")
     layout = maptr_layout(dataset or sample.dataset, config)
@@ -113,9 +118,12 @@ def maptr_targets(
     orderings, valid = permute(
         [line[:, :2] for line in polylines], closed, config.num_points, ordering, config.roi
     )
+    labels = sample.instance_class[order].astype(np.int64)
+    if ordering == "maptr_v2":
+        valid[labels == MapClass.CENTERLINE, 1:] = False
     mapped = np.where(valid[..., None, None], layout.from_gt_frame(orderings), PAD_VALUE)
     return MapTRTargets(
-        labels=torch.from_numpy(sample.instance_class[order].astype(np.int64)),
+        labels=torch.from_numpy(labels),
         orderings=torch.from_numpy(mapped.astype(np.float32)),
         mask=torch.from_numpy(maptr_mask(polylines, layout)),
         layout=layout,
