@@ -3,17 +3,18 @@
 Input is the lane segments that intersect the patch, in the map file's order. Boundaries shared
 by two neighbours are kept once, then the left and the right boundaries are each chained into
 longer lines through a directed graph on vertices rounded to 1 mm, taking every simple path from
-a root to a leaf. Graph nodes, adjacency and roots keep insertion order, so the paths come out in
-the order the baseline's networkx walk yields them, run after run.
+a root to a leaf (`mapdata.converters.lane_graph`, which keeps the baseline's path order).
 """
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from mapdata.converters.lane_graph import LaneGraph
 
 Node = tuple[float, float, float]
 
@@ -75,62 +76,9 @@ def _nodes(polyline: np.ndarray) -> list[Node]:
     return [tuple(row) for row in rounded.tolist()]
 
 
-class _Digraph:
-    """A directed graph with insertion-ordered nodes and successors (no parallel edges)."""
-
-    def __init__(self) -> None:
-        self.index: dict[Node, int] = {}
-        self.nodes: list[Node] = []
-        self.successors: list[list[int]] = []
-        self.successor_sets: list[set[int]] = []
-        self.in_degree: list[int] = []
-
-    def _node(self, key: Node) -> int:
-        found = self.index.get(key)
-        if found is None:
-            found = len(self.nodes)
-            self.index[key] = found
-            self.nodes.append(key)
-            self.successors.append([])
-            self.successor_sets.append(set())
-            self.in_degree.append(0)
-        return found
-
-    def add_edge(self, tail: Node, head: Node) -> None:
-        u, v = self._node(tail), self._node(head)
-        if v not in self.successor_sets[u]:  # membership test only; order lives in the list
-            self.successor_sets[u].add(v)
-            self.successors[u].append(v)
-            self.in_degree[v] += 1
-
-    def simple_paths_root_to_leaf(self) -> Iterator[list[int]]:
-        """Every simple path from an in-degree-0 node to an out-degree-0 node, DFS order."""
-        leaves = [not succ for succ in self.successors]
-        for root in range(len(self.nodes)):
-            if self.in_degree[root]:
-                continue
-            path = [root]
-            on_path = {root}
-            stack = [iter(self.successors[root])]
-            while stack:
-                child = next(stack[-1], None)
-                if child is None:
-                    stack.pop()
-                    on_path.discard(path.pop())
-                    continue
-                if child in on_path:
-                    continue
-                if leaves[child]:
-                    yield [*path, child]
-                    continue
-                path.append(child)
-                on_path.add(child)
-                stack.append(iter(self.successors[child]))
-
-
 def chain_boundaries(entries: dict[int, BoundaryEntry]) -> list[np.ndarray]:
     """Chain one side's boundaries into root-to-leaf paths: float64 [K, 3] vertex arrays (1 mm)."""
-    graph = _Digraph()
+    graph = LaneGraph()
     node_lists = {segment_id: _nodes(entry.polyline) for segment_id, entry in entries.items()}
     for segment_id, entry in entries.items():
         nodes = node_lists[segment_id]

@@ -1,0 +1,95 @@
+"""An insertion-ordered directed graph of lane vertices and its root-to-leaf simple paths.
+
+The chaining step of GT_SPEC's AV2 dividers and of both datasets' centerlines: polylines become
+edges of a graph keyed by rounded vertices, and every simple path from a root (in-degree 0) to a
+leaf (out-degree 0) becomes a line. Nodes, successors and roots keep insertion order, so the paths
+come out in the order the baseline's networkx walk (`DiGraph` + `all_simple_paths`) yields them,
+run after run. Dataset-agnostic: node keys are any hashable values.
+
+The number of paths can grow combinatorially at large junctions; past `max_paths` the walk stops
+with `PathLimitError` instead of exhausting memory (the converter names the log and frame).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+
+from mapdata.errors import MapDataError
+
+MAX_PATHS = 100_000
+
+
+class PathLimitError(MapDataError):
+    """A graph has more root-to-leaf simple paths than the bound allows."""
+
+    def __init__(self, max_paths: int) -> None:
+        self.max_paths = max_paths
+        super().__init__(f"more than {max_paths} root-to-leaf lane paths (MAX_PATHS)")
+
+
+class LaneGraph:
+    """A directed graph with insertion-ordered nodes and successors (no parallel edges).
+
+    Self-loops are kept, as networkx keeps them: they count in both degrees and never extend a
+    simple path.
+    """
+
+    def __init__(self) -> None:
+        self.index: dict[Hashable, int] = {}
+        self.nodes: list[Hashable] = []
+        self.successors: list[list[int]] = []
+        self._successor_sets: list[set[int]] = []  # membership only; order lives in the lists
+        self.in_degree: list[int] = []
+
+    def _node(self, key: Hashable) -> int:
+        """The index of node `key`, added at the end when new (only edges add nodes)."""
+        found = self.index.get(key)
+        if found is None:
+            found = len(self.nodes)
+            self.index[key] = found
+            self.nodes.append(key)
+            self.successors.append([])
+            self._successor_sets.append(set())
+            self.in_degree.append(0)
+        return found
+
+    def add_edge(self, tail: Hashable, head: Hashable) -> None:
+        """The edge tail -> head (nodes added as needed); a repeated edge changes nothing."""
+        u, v = self._node(tail), self._node(head)
+        if v not in self._successor_sets[u]:
+            self._successor_sets[u].add(v)
+            self.successors[u].append(v)
+            self.in_degree[v] += 1
+
+    def simple_paths_root_to_leaf(self, max_paths: int = MAX_PATHS) -> list[list[int]]:
+        """Every simple path (node indices) from an in-degree-0 to an out-degree-0 node.
+
+        Roots in node order, each root's paths in depth-first order over the successor lists:
+        networkx's `all_simple_paths(graph, root, leaves)` order. Raises `PathLimitError` when
+        there are more than `max_paths` paths.
+        """
+        paths: list[list[int]] = []
+        is_leaf = [not succ for succ in self.successors]
+        for root in range(len(self.nodes)):
+            if self.in_degree[root]:
+                continue
+            path = [root]
+            on_path = {root}
+            stack = [iter(self.successors[root])]
+            while stack:
+                child = next(stack[-1], None)
+                if child is None:
+                    stack.pop()
+                    on_path.discard(path.pop())
+                    continue
+                if child in on_path:
+                    continue
+                if is_leaf[child]:
+                    if len(paths) == max_paths:
+                        raise PathLimitError(max_paths)
+                    paths.append([*path, child])
+                    continue
+                path.append(child)
+                on_path.add(child)
+                stack.append(iter(self.successors[child]))
+        return paths
