@@ -7,76 +7,19 @@ metadata keeps them. A change here means the GT changed: justify it in the commi
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
-import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 
 from mapdata.cli.prepare_av2 import main as prepare_av2
 from mapdata.cli.prepare_nuscenes import main as prepare_nuscenes
+from tests.reference.hashing import cache_data_hash
 
-DATA_COLUMNS = (
-    "sample_id",
-    "dataset",
-    "split",
-    "scene_id",
-    "location",
-    "timestamp_ns",
-    "ego2global",
-    "lidar2ego",
-    "cameras",
-    "instance_class",
-    "instance_closed",
-    "instance_polyline",
-    "instance_points",
-    "mask",
-)
 # Pinned from main at 8aaee6f (before the layout refactor of issue 13).
 AV2_FIXTURE_HASH = "24c90cc2bfabe5249c65c2d6efa8358b55da97dc584bdc2ba050b59370f63db8"
 NUSCENES_SYNTHETIC_HASH = "a1b8e86babc9e9bea230bb1be47e8276135571862c34d04dd310a76bfaaa3ecd"
 AV2_SYNTHETIC_HASH = "f6d5de69f723784708fac75b3e0b9c2c84f05841855bc78ec27d44350ab6083b"
-
-
-def _hash_array(digest: hashlib._Hash, array: pa.Array) -> None:
-    """Feed one Arrow array into `digest`: its type, validity, offsets and values, recursively."""
-    digest.update(str(array.type).encode())
-    digest.update(np.asarray(array.is_null()).tobytes())
-    kind = array.type
-    if pa.types.is_list(kind) or pa.types.is_large_list(kind):
-        offsets = np.asarray(array.offsets, dtype=np.int64)
-        digest.update((offsets - offsets[0]).tobytes())
-        _hash_array(digest, array.values[offsets[0] : offsets[-1]])
-    elif pa.types.is_fixed_size_list(kind):
-        _hash_array(digest, array.flatten())
-    elif pa.types.is_struct(kind):
-        for index in range(kind.num_fields):
-            digest.update(kind.field(index).name.encode())
-            _hash_array(digest, array.field(index))
-    elif pa.types.is_string(kind) or pa.types.is_binary(kind):
-        for value in array.to_pylist():
-            data = value.encode() if isinstance(value, str) else (value or b"")
-            digest.update(len(data).to_bytes(8, "little") + data)
-    else:
-        digest.update(np.asarray(array.to_numpy(zero_copy_only=False)).tobytes())
-
-
-def cache_data_hash(cache_dir: Path, columns: tuple[str, ...] = DATA_COLUMNS) -> str:
-    """sha256 of the named columns over all shards in the manifest's order (so independent of
-    how the rows are split into shards and row groups)."""
-    manifest = json.loads((cache_dir / "manifest.json").read_text())
-    tables = [
-        pq.read_table(cache_dir / s["file"], columns=list(columns)) for s in manifest["shards"]
-    ]
-    table = pa.concat_tables(tables)
-    digest = hashlib.sha256()
-    for name in columns:
-        digest.update(name.encode())
-        _hash_array(digest, table.column(name).combine_chunks())
-    return digest.hexdigest()
 
 
 @pytest.mark.fixtures

@@ -62,6 +62,9 @@ class SyntheticAv2Log:
     missing_images: Mapping[str, Sequence[int]] = field(default_factory=dict)
     # [start, stop) seconds after the first pose in which no pose is written
     pose_gap_s: tuple[float, float] | None = None
+    # Lane changes through the intersection: segments with several successors and predecessors,
+    # so centerline chaining has to enumerate paths (off: the archive is as before, byte for byte)
+    junctions: bool = False
 
 
 def _rotation_wxyz(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
@@ -97,7 +100,13 @@ class _Road:
 
 
 def _points(road: _Road, s0: float, s1: float, t: float, n: int = 5) -> list[dict[str, float]]:
-    xyz = road.xyz(np.linspace(s0, s1, n), np.full(n, t))
+    return _points_between(road, s0, s1, t, t, n)
+
+
+def _points_between(
+    road: _Road, s0: float, s1: float, t0: float, t1: float, n: int
+) -> list[dict[str, float]]:
+    xyz = road.xyz(np.linspace(s0, s1, n), np.linspace(t0, t1, n))
     return [{"x": float(x), "y": float(y), "z": float(z)} for x, y, z in xyz]
 
 
@@ -105,8 +114,44 @@ def _segment_id(lane: int, segment: int) -> int:
     return 40_000_000 + 100 * lane + segment
 
 
-def map_archive(road: _Road) -> dict:
-    """The vector map in the AV2 archive schema."""
+def _add_junctions(road: _Road, lane_segments: dict[str, dict]) -> None:
+    """Lane changes across the intersection, from every lane to each neighbouring lane.
+
+    Segment (lane k, before the intersection) gains successors, segment (lane k +- 1, after
+    it) gains predecessors: a junction where several chains fork and merge.
+    """
+    s0, s1 = _SEGMENT_EDGES[_INTERSECTION_SEGMENT], _SEGMENT_EDGES[_INTERSECTION_SEGMENT + 1]
+    for lane in range(road.num_lanes):
+        for step in (1, -1):
+            target = lane + step
+            if not 0 <= target < road.num_lanes:
+                continue
+            sid = 48_000_000 + 100 * lane + (1 if step > 0 else 2)
+            before = _segment_id(lane, _INTERSECTION_SEGMENT - 1)
+            after = _segment_id(target, _INTERSECTION_SEGMENT + 1)
+            lane_segments[str(sid)] = {
+                "id": sid,
+                "is_intersection": True,
+                "lane_type": "VEHICLE",
+                "left_lane_boundary": _points_between(
+                    road, s0, s1, road.lane_edge(lane + 1), road.lane_edge(target + 1), 6
+                ),
+                "left_lane_mark_type": "NONE",
+                "right_lane_boundary": _points_between(
+                    road, s0, s1, road.lane_edge(lane), road.lane_edge(target), 6
+                ),
+                "right_lane_mark_type": "NONE",
+                "successors": [after],
+                "predecessors": [before],
+                "right_neighbor_id": None,
+                "left_neighbor_id": None,
+            }
+            lane_segments[str(before)]["successors"].append(sid)
+            lane_segments[str(after)]["predecessors"].append(sid)
+
+
+def map_archive(road: _Road, junctions: bool = False) -> dict:
+    """The vector map in the AV2 archive schema (with lane-change junctions on request)."""
     lane_segments: dict[str, dict] = {}
     num_segments = len(_SEGMENT_EDGES) - 1
     for lane in range(road.num_lanes):
@@ -144,6 +189,8 @@ def map_archive(road: _Road) -> dict:
         "right_neighbor_id": None,
         "left_neighbor_id": None,
     }
+    if junctions:
+        _add_junctions(road, lane_segments)
     w = road.half_width + 1.0
     crossings = {}
     for cid, (s_a, s_b) in ((2_000_001, (-4.5, -1.5)), (2_000_002, (-2.0, 0.8)),
@@ -286,7 +333,7 @@ def write_av2_log(split_dir: Path, spec: SyntheticAv2Log) -> Path:
     map_dir.mkdir(parents=True, exist_ok=True)
     name = f"log_map_archive_{spec.log_id}____{spec.city}_city_{spec.seed % 90000}.json"
     archive = map_dir / name
-    archive.write_text(json.dumps(map_archive(road)))
+    archive.write_text(json.dumps(map_archive(road, spec.junctions)))
     sim2 = {"R": [1.0, 0.0, 0.0, 1.0], "t": [-float(road.origin[0]), -float(road.origin[1])]}
     (map_dir / f"{spec.log_id}___img_Sim2_city.json").write_text(json.dumps({**sim2, "s": 3.3333}))
     _write_poses(road, spec, log_dir, rng)

@@ -1,8 +1,9 @@
 """The literal, slow reference of GT_SPEC "Argoverse 2 rules", for checking the fast converter.
 
 Written straight from the spec: per-record loops over the whole map, no spatial index, no
-caching, networkx for the divider graph, shapely calls one geometry at a time. It shares no code
-with `mapdata.converters` beyond the map records it reads, so the two can disagree.
+caching, networkx for the divider and centerline graphs, shapely calls one geometry at a time,
+av2's own midpoint-line function for centerlines. It shares no code with `mapdata.converters`
+beyond the map records it reads, so the two can disagree.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import math
 import networkx as nx
 import numpy as np
 import shapely
+from av2.geometry.interpolate import NUM_CENTERLINE_INTERP_PTS, compute_midpoint_line
 from av2.geometry.se3 import SE3
 from shapely import affinity, ops
 from shapely.geometry import LineString, MultiLineString, MultiPolygon, Polygon, box
@@ -20,7 +22,7 @@ from shapely.geometry.base import BaseGeometry
 
 from mapdata.converters.av2.log_map import LogMap
 
-DIVIDER, PED_CROSSING, BOUNDARY = 0, 1, 2
+DIVIDER, PED_CROSSING, BOUNDARY, CENTERLINE = 0, 1, 2, 3
 
 
 def patch_polygon(city_from_ego: np.ndarray, roi: tuple[float, float, float, float]) -> Polygon:
@@ -132,8 +134,15 @@ def reference_dividers(log_map: LogMap, patch: Polygon, ego_from_city: np.ndarra
     for value in list(right.values()):
         if value["nb"] in left:
             del left[value["nb"]]
+    return [(DIVIDER, line) for line in clip_move_dedup(
+        reference_paths(left) + reference_paths(right), patch, ego_from_city)]  # fmt: skip
+
+
+def clip_move_dedup(paths: list[LineString], patch: Polygon, ego_from_city: np.ndarray) -> list:
+    """Each path clipped to the patch (parts are lines), moved to the ego frame; then a later
+    line whose 1 m flat/mitre buffer has IoU >= 0.9 with a kept one is dropped."""
     lines = []
-    for path in reference_paths(left) + reference_paths(right):
+    for path in paths:
         for part in line_parts(path.intersection(patch)):
             lines.append(LineString(to_ego(np.array(part.coords), ego_from_city)))
     buffers = [line.buffer(1.0, cap_style="flat", join_style="mitre") for line in lines]
@@ -150,7 +159,27 @@ def reference_dividers(log_map: LogMap, patch: Polygon, ego_from_city: np.ndarra
             iou = buffers[i].intersection(buffers[j]).area / union if union > 0 else 0.0
             if iou >= 0.9:
                 removed[j] = True
-    return [(DIVIDER, line) for line in kept]
+    return kept
+
+
+# ----------------------------------------------------------------------------- centerlines
+def reference_centerlines(log_map: LogMap, patch: Polygon, ego_from_city: np.ndarray) -> list:
+    """Rule 4: every lane segment (intersections too) whose valid polygon meets the patch, in
+    map order; av2's midpoint centerline rounded to 1 mm; chained; clipped, moved, de-duplicated."""
+    chosen: dict[int, dict] = {}
+    for ls in log_map.lane_segments:
+        polygon = Polygon(ls.polygon_boundary)
+        if polygon.is_valid and not polygon.intersection(patch).is_empty:
+            centerline, _ = compute_midpoint_line(
+                ls.left_lane_boundary.xyz, ls.right_lane_boundary.xyz, NUM_CENTERLINE_INTERP_PTS
+            )  # the body of av2's ArgoverseStaticMap.get_lane_segment_centerline
+            chosen[ls.id] = {
+                "polyline": centerline.round(3),
+                "predecessors": ls.predecessors,
+                "successors": ls.successors,
+            }
+    paths = reference_paths(chosen)
+    return [(CENTERLINE, line) for line in clip_move_dedup(paths, patch, ego_from_city)]
 
 
 # ----------------------------------------------------------------------------- crossings
@@ -251,17 +280,28 @@ def reference_boundaries(
     return out
 
 
-def reference_instances(
-    log_map: LogMap, city_from_ego: np.ndarray, roi: tuple[float, float, float, float]
-) -> list[tuple[int, np.ndarray]]:
-    """(class id, [K, 3] ego-frame polyline) per instance: dividers, crossings, boundaries."""
-    patch = patch_polygon(city_from_ego, roi)
+def reference_frame(
+    city_from_ego: np.ndarray, roi: tuple[float, float, float, float]
+) -> tuple[Polygon, np.ndarray]:
+    """The patch (city frame) and ego_from_city (av2's SE3.inverse) of one pose."""
     city_pose = SE3(rotation=city_from_ego[:3, :3], translation=city_from_ego[:3, 3])
-    ego_from_city = city_pose.inverse().transform_matrix
+    return patch_polygon(city_from_ego, roi), city_pose.inverse().transform_matrix
+
+
+def reference_instances(
+    log_map: LogMap,
+    city_from_ego: np.ndarray,
+    roi: tuple[float, float, float, float],
+    centerlines: bool = False,
+) -> list[tuple[int, np.ndarray]]:
+    """(class id, [K, 3] ego-frame polyline) per instance: dividers, crossings, boundaries, and
+    with `centerlines` the centerlines."""
+    patch, ego_from_city = reference_frame(city_from_ego, roi)
     x0, y0, x1, y1 = roi
     inner_box = box(x0 + 0.2, y0 + 0.2, x1 - 0.2, y1 - 0.2)
     return (
         reference_dividers(log_map, patch, ego_from_city)
         + reference_crossings(log_map, patch, ego_from_city, inner_box)
         + reference_boundaries(log_map, patch, ego_from_city, inner_box)
+        + (reference_centerlines(log_map, patch, ego_from_city) if centerlines else [])
     )

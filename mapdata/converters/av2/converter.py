@@ -142,7 +142,9 @@ class Av2Converter(DatasetConverter):
         ]
         todo = [spec for spec in specs if f"{log_dir.name}/{spec.timestamp_ns}" not in skip_ids]
         city_from_ego = poses.matrices[[spec.pose_index for spec in todo]]
-        instances = log_instances(index, city_from_ego, self.config)  # all frames in one batch
+        frame_ids = [f"{log_dir.name}/{spec.timestamp_ns}" for spec in todo]
+        # All frames in one batch.
+        instances = log_instances(index, city_from_ego, self.config, frame_ids)
         for spec, pose, frame in zip(todo, city_from_ego, instances, strict=True):
             sample = make_sample(
                 sample_id=f"{log_dir.name}/{spec.timestamp_ns}",

@@ -2,7 +2,8 @@
 
 Geometry is clipped in 2D in the city frame, then every vertex is moved with the full SE(3)
 inverse of city_from_ego, so z is the map's height relative to the ego. Instances come out as
-dividers, then ped crossings, then boundaries, each in the order the rules give them.
+dividers, then ped crossings, then boundaries, then (when the config has them) centerlines, each
+in the order the rules give them.
 
 Each shapely step is one vectorized call over all frames of the log, so per-call overhead is
 paid once per log, not once per frame. Every frame's computation sees exactly the inputs it
@@ -13,6 +14,7 @@ result does not depend on the batch it is in (a test checks it).
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import shapely
@@ -20,6 +22,8 @@ from shapely import Polygon
 
 from mapdata.converters.av2.crossings import crossings_by_frame
 from mapdata.converters.av2.index import LogIndex
+from mapdata.converters.lane_graph import PathLimitError
+from mapdata.errors import InputError
 from mapdata.geometry import Frame, roi_box
 from mapdata.geometry_batch import (
     POLYGON,
@@ -38,6 +42,7 @@ from mapdata.types import GTConfig, MapClass, MapInstance
 
 DEDUP_BUFFER_M = 1.0
 DEDUP_IOU = 0.9
+IOU_BOUND_MARGIN = 1e-6  # relative slack of the IoU upper bound that prunes dedup candidates
 
 
 def ego_from_city(city_from_ego: np.ndarray) -> np.ndarray:
@@ -54,14 +59,51 @@ def _inner_box(roi: Roi) -> Polygon:
     return roi_box(roi, margin=-ROI_MARGIN)
 
 
-# ----------------------------------------------------------------------------- dividers
-def _dividers(
-    index: LogIndex,
+# ----------------------------------------------------------------------------- chains
+def _chain_paths(
+    chains: Callable[[np.ndarray], np.ndarray],
     lanes_by_frame: list[np.ndarray],
-    patches: np.ndarray,
-    inverses: np.ndarray,
+    index: LogIndex,
+    frame_ids: Sequence[str] | None,
+) -> list[np.ndarray]:
+    """`chains(lanes)` per frame; a frame past the lane graph's path bound is an InputError."""
+    paths = []
+    for f, lanes in enumerate(lanes_by_frame):
+        try:
+            paths.append(chains(lanes))
+        except PathLimitError as error:
+            frame = frame_ids[f] if frame_ids is not None else f"frame {f}"
+            log_map = index.log_map
+            raise InputError(log_map.path, f"{log_map.log_id} {frame}", str(error)) from error
+    return paths
+
+
+def _iou_may_reach(
+    bounds: np.ndarray, areas: np.ndarray, i: np.ndarray, j: np.ndarray, threshold: float
+) -> np.ndarray:
+    """Whether shapes i and j could have IoU >= threshold: False only where provably not.
+
+    The intersection is at most the smaller area and the area of the boxes' overlap, and IoU
+    grows with the intersection, so that bound caps it. The margin absorbs float noise in
+    GEOS's areas: a pair left out here would have failed the exact test anyway.
+    """
+    width = np.minimum(bounds[i, 2], bounds[j, 2]) - np.maximum(bounds[i, 0], bounds[j, 0])
+    height = np.minimum(bounds[i, 3], bounds[j, 3]) - np.maximum(bounds[i, 1], bounds[j, 1])
+    cap = np.minimum(np.minimum(areas[i], areas[j]), np.maximum(width, 0) * np.maximum(height, 0))
+    union = areas[i] + areas[j] - cap
+    with np.errstate(invalid="ignore", divide="ignore"):
+        upper = np.where(union > 0, cap / union, 0.0)
+    return upper >= threshold * (1.0 - IOU_BOUND_MARGIN)
+
+
+def _clip_move_dedup(
+    paths: list[np.ndarray], patches: np.ndarray, inverses: np.ndarray
 ) -> list[list[np.ndarray]]:
-    paths = [index.divider_paths(lanes) for lanes in lanes_by_frame]
+    """Chains (city-frame LineStrings per frame) clipped, moved to the ego frame, de-duplicated.
+
+    Each part of a clipped chain is a line; a later line whose 1 m buffer has IoU >= 0.9 with
+    an already kept one of its frame is dropped (GT_SPEC AV2 rules 1 and 4).
+    """
     path_frame = np.repeat(np.arange(len(paths)), [len(p) for p in paths])
     result: list[list[np.ndarray]] = [[] for _ in paths]
     if len(path_frame) == 0:
@@ -78,13 +120,17 @@ def _dividers(
         cap_style="flat",
         join_style="mitre",
     )
-    # Candidate duplicates: pairs of lines of the same frame whose buffers' boxes touch.
+    # Candidate duplicates: pairs of lines of the same frame whose buffers' boxes touch, and
+    # whose IoU can reach the threshold at all (checked before any polygon intersection).
+    bounds = shapely.bounds(buffers)
     i, j = pairs_within(line_frame)
-    touch = boxes_touch(shapely.bounds(buffers), i, j)
+    touch = boxes_touch(bounds, i, j)
     i, j = i[touch], j[touch]
+    areas = shapely.area(buffers)
+    possible = _iou_may_reach(bounds, areas, i, j, DEDUP_IOU)
+    i, j = i[possible], j[possible]
     removed = np.zeros(len(lines), bool)
     if len(i):
-        areas = shapely.area(buffers)
         inter = shapely.area(shapely.intersection(buffers[i], buffers[j]))
         union = areas[i] + areas[j] - inter
         iou = np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
@@ -175,8 +221,16 @@ def _patches(poses: np.ndarray, roi: tuple[float, float, float, float]) -> np.nd
     return shapely.polygons(np.array(rings))
 
 
-def log_instances(index: LogIndex, poses: np.ndarray, config: GTConfig) -> list[list[MapInstance]]:
-    """Map instances of every frame (city_from_ego [F, 4, 4]): dividers, crossings, boundaries."""
+def log_instances(
+    index: LogIndex,
+    poses: np.ndarray,
+    config: GTConfig,
+    frame_ids: Sequence[str] | None = None,
+) -> list[list[MapInstance]]:
+    """Map instances of every frame (city_from_ego [F, 4, 4]), in GT_SPEC's class order.
+
+    `frame_ids` name the frames in errors (a frame past the lane graph's path bound).
+    """
     count = len(poses)
     if count == 0:
         return []
@@ -189,12 +243,19 @@ def log_instances(index: LogIndex, poses: np.ndarray, config: GTConfig) -> list[
     )  # crossings and drivable areas in one pass
     frame_of = near.polygon_frame[pair]
     is_crossing = near.polygon_is_crossing[pair]
-    dividers = _dividers(index, near.lanes_by_frame, patches, inverses)
+    lanes = near.lanes_by_frame
+    divider_chains = _chain_paths(index.divider_paths, lanes, index, frame_ids)
+    dividers = _clip_move_dedup(divider_chains, patches, inverses)
     crossings = crossings_by_frame(polys[is_crossing], frame_of[is_crossing], count, inner)
     boundaries = _boundaries(polys[~is_crossing], frame_of[~is_crossing], count, inner)
+    centerlines: list[list[np.ndarray]] = [[] for _ in range(count)]
+    if config.has_centerline:
+        centerline_chains = _chain_paths(index.centerline_paths, lanes, index, frame_ids)
+        centerlines = _clip_move_dedup(centerline_chains, patches, inverses)
     return [
         [MapInstance(MapClass.DIVIDER, line, False) for line in dividers[f]]
         + [MapInstance(MapClass.PED_CROSSING, line, closed) for line, closed in crossings[f]]
         + [MapInstance(MapClass.BOUNDARY, line, closed) for line, closed in boundaries[f]]
+        + [MapInstance(MapClass.CENTERLINE, line, False) for line in centerlines[f]]
         for f in range(count)
     ]

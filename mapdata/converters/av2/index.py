@@ -2,9 +2,9 @@
 
 Per frame the converter only asks the trees which records' shapes touch the patch, then sorts
 the answer back into the map file's order, so the index changes nothing about the results or
-their order (GT_SPEC: the first kept line wins). Divider chains depend only on which lane
-segments touch the patch, so they are memoized per selection: consecutive frames mostly see the
-same segments and share the graph walk.
+their order (GT_SPEC: the first kept line wins). Divider and centerline chains depend only on
+which lane segments touch the patch, so they are memoized per selection: consecutive frames
+mostly see the same segments and share the graph walk.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import numpy as np
 import shapely
 from shapely import STRtree
 
+from mapdata.converters.av2.centerlines import chain_centerlines, lane_centerlines
 from mapdata.converters.av2.dividers import SegmentLinks, divider_paths
 from mapdata.converters.av2.log_map import LogMap
 
@@ -31,6 +32,25 @@ def _invalid_records(log_map: LogMap, layers: np.ndarray, records: np.ndarray) -
     return [
         f"{LAYER_NAMES[layer]} {tables[layer][record].id}"
         for layer, record in zip(layers.tolist(), records.tolist(), strict=True)
+    ]
+
+
+def _missing_links(log_map: LogMap) -> list[str]:
+    """`lane_segment <id> predecessor|successor <id>` of each link to a segment not in the map.
+
+    Such a link can never join two chains (the baseline ignores it too); it is named so that a
+    map cut off at its edge or a broken archive is visible.
+    """
+    known = {segment.id for segment in log_map.lane_segments}  # membership only
+    return [
+        f"lane_segment {segment.id} {kind} {other}"
+        for segment in log_map.lane_segments
+        for kind, links in (
+            ("predecessor", segment.predecessors),
+            ("successor", segment.successors),
+        )
+        for other in links
+        if other not in known
     ]
 
 
@@ -108,6 +128,9 @@ class LogIndex:
             for s, left, right in zip(segments, log_map.lane_left, log_map.lane_right, strict=True)
         ]
         self._paths: dict[tuple[int, ...], np.ndarray] = {}
+        self.missing_links = _missing_links(log_map)
+        self._centerlines: np.ndarray | None = None  # [N, 10, 3], computed on first use
+        self._centerline_paths: dict[tuple[int, ...], np.ndarray] = {}
 
     def nearby_many(self, patches: np.ndarray) -> NearbyMany:
         """`nearby` for every patch in one tree query; results grouped by frame, map order."""
@@ -143,3 +166,39 @@ class LogIndex:
             paths = shapely.simplify(lines, SIMPLIFY_TOLERANCE_M, preserve_topology=True)
             self._paths[key] = paths
         return paths
+
+    def centerline_paths(self, lane_segments: np.ndarray) -> np.ndarray:
+        """Simplified centerline chains (3D LineStrings, city frame) of the given lane segments.
+
+        All segments count, intersections included; memoized per selection. May raise the lane
+        graph's `PathLimitError`.
+        """
+        key = tuple(lane_segments.tolist())
+        paths = self._centerline_paths.get(key)
+        if paths is None:
+            if self._centerlines is None:
+                self._centerlines = self._first_centerlines()
+            links = [self._links[i] for i in key]
+            chains = chain_centerlines(
+                self._centerlines[list(key)],
+                [link.id for link in links],
+                [link.predecessors for link in links],
+                [link.successors for link in links],
+            )
+            lines = ragged_linestrings(chains)
+            paths = shapely.simplify(lines, SIMPLIFY_TOLERANCE_M, preserve_topology=True)
+            self._centerline_paths[key] = paths
+        return paths
+
+    def _first_centerlines(self) -> np.ndarray:
+        """Every segment's centerline, once per log; warns of the links it cannot follow."""
+        log_map = self.log_map
+        if self.missing_links:
+            LOGGER.warning(
+                "log %s (%s): skipped %d lane links to segments not in the map: %s",
+                log_map.log_id,
+                log_map.path,
+                len(self.missing_links),
+                ", ".join(self.missing_links),
+            )
+        return lane_centerlines(log_map.lane_left, log_map.lane_right)
