@@ -13,9 +13,11 @@ from torch.utils.data.distributed import DistributedSampler
 from mapdata.cache.torch import MapDataset, collate_samples
 from mapdata.cache.writer import CacheWriter
 from mapdata.permute import permute
+from mapdata.raster import rasterize
 from mapdata.resample import normalize
 from mapdata.sample import make_sample
-from mapdata.types import PAD_VALUE, GTConfig, MapClass, MapInstance, MapSample
+from mapdata.synthetic.cache_samples import synthetic_samples
+from mapdata.types import ALL_CLASS_NAMES, PAD_VALUE, GTConfig, MapClass, MapInstance, MapSample
 
 CONFIG = GTConfig()
 KEYS = {"sample_id", "classes", "instance_valid", "points", "orderings", "ordering_valid", "mask"}
@@ -130,3 +132,28 @@ def test_workers_and_distributed_sampler_see_every_sample_once(cache_dir: Path) 
             seen.extend(batch["sample_id"])
             assert batch["orderings"].shape[2:] == (19, 20, 2)
     assert sorted(seen) == sorted(f"s{i:03d}" for i in range(20))
+
+
+def test_four_class_cache_collates_centerlines_as_open_lines(tmp_path: Path) -> None:
+    """A four-class cache: class 3 in "classes", a fourth mask channel, and centerlines
+    ordered as dividers (forward, reversed) in both ordering modes."""
+    config = GTConfig(classes=ALL_CLASS_NAMES)
+    samples = synthetic_samples(5, config, seed=2, counts=(1, 1, 1, 2), vertices=8)
+    with CacheWriter(tmp_path / "four", config, "synthetic", "val", shard_size=2) as writer:
+        for sample in samples:
+            writer.add(sample)
+    for ordering in ("maptr_v2", "full"):
+        dataset = MapDataset(tmp_path / "four", ordering=ordering)
+        batch = dataset.collate(dataset.__getitems__(range(len(dataset))))
+        assert batch["mask"].shape == (5, 4, 200, 100)
+        lanes = batch["classes"] == MapClass.CENTERLINE
+        assert lanes.sum(dim=1).tolist() == [2] * 5
+        assert (batch["ordering_valid"][lanes].sum(dim=1) == 2).all()
+        orderings = batch["orderings"][lanes]
+        assert torch.equal(orderings[:, 1], orderings[:, 0].flip(1))
+        assert torch.equal(orderings[:, 0], batch["points"][lanes])
+    for b, sample in enumerate(samples):
+        want = rasterize(
+            sample.instance_class, sample.instance_polyline, sample.instance_closed, config
+        )
+        assert torch.equal(batch["mask"][b], torch.from_numpy(want)) and want[3].any()
