@@ -13,14 +13,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mapdata.sample import make_sample
-from mapdata.types import GTConfig, MapClass, MapInstance, MapSample
+from mapdata.types import ALL_CLASS_NAMES, GTConfig, MapClass, MapInstance, MapSample
 from mapdata.viz import GT_COLOURS, PRED_COLOURS, render_sample, save_png
 from mapdata.viz.layout import Layout, image_width, make_layout
 from mapdata.viz.legend import flow
 from mapdata.viz.palette import BACKGROUND, EGO, ROI_FRAME, tinted
-from mapdata.viz.render import line_thickness
+from mapdata.viz.render import _header_lines, line_thickness
 
 CONFIG = GTConfig()
+FOUR = GTConfig(classes=ALL_CLASS_NAMES)
 
 
 def sample_of(instances: list[MapInstance], config: GTConfig = CONFIG) -> MapSample:
@@ -247,7 +248,7 @@ def test_predictions_far_outside_the_roi_do_not_break_drawing() -> None:
 @pytest.mark.parametrize(
     ("predictions", "problem"),
     [
-        ((np.array([3]), np.array([1.0]), [line(0, 0, 1, 1)]), "class id 3"),
+        ((np.array([4]), np.array([1.0]), [line(0, 0, 1, 1)]), "class id 4"),
         ((np.array([0]), np.array([1.0]), [line(0, 0, np.nan, 1)]), "not finite"),
         ((np.array([0]), np.array([1.0]), [np.zeros((1, 2))]), "polyline"),
         ((np.array([0, 1]), np.array([1.0]), [line(0, 0, 1, 1)]), "do not match"),
@@ -336,3 +337,59 @@ def test_header_text_stays_inside_the_picture(
     assert count_colour(header, BACKGROUND) < header.shape[0] * header.shape[1]  # text drawn
     right_margin = header[:, layout.width - 6 :]
     assert np.all(right_margin == np.asarray(BACKGROUND, np.uint8))
+
+
+CENTERLINE = MapInstance(MapClass.CENTERLINE, line(-22.0, 9.0, 22.0, 11.0))
+
+
+def legend_area(image: np.ndarray, layout: Layout) -> np.ndarray:
+    return image[layout.legend_top :]
+
+
+@pytest.mark.parametrize(
+    "present",
+    [
+        combo
+        for k in range(5)
+        for combo in itertools.combinations([*sorted(EXAMPLE), MapClass.CENTERLINE], k)
+    ],
+)
+def test_four_class_picture_has_a_fourth_colour_exactly_when_centerlines_are(
+    present: tuple[MapClass, ...],
+) -> None:
+    chosen = [CENTERLINE if c == MapClass.CENTERLINE else EXAMPLE[c] for c in present]
+    image = render_sample(sample_of(chosen, FOUR), FOUR)
+    area = map_area(image, layout_of(FOUR))
+    for class_id in MapClass:
+        found = count_colour(area, GT_COLOURS[class_id])
+        assert (found > 200) if class_id in present else (found == 0), (class_id, found)
+
+
+def test_legend_lists_the_configs_classes_and_header_counts_centerlines() -> None:
+    """The centerline colour is in a four-class picture's legend (and its class count in the
+    header), not in a three-class one's, unless a shown prediction is a centerline."""
+    purple = GT_COLOURS[MapClass.CENTERLINE]
+    four = render_sample(sample_of([EXAMPLE[MapClass.DIVIDER], CENTERLINE], FOUR), FOUR)
+    assert count_colour(legend_area(four, layout_of(FOUR)), purple) > 20
+    three = render_sample(sample_of([EXAMPLE[MapClass.DIVIDER]]), CONFIG)
+    assert count_colour(legend_area(three, layout_of()), purple) == 0
+    predicted = (np.array([3]), np.array([0.9]), [line(-10.0, 0.0, 10.0, 0.0)])
+    with_prediction = render_sample(sample_of([]), CONFIG, predictions=predicted)
+    assert count_colour(map_area(with_prediction, layout_of()), PRED_COLOURS[MapClass.CENTERLINE])
+    layout = make_layout(CONFIG, 5, len(flow(image_width(CONFIG, 5), ALL_CLASS_NAMES)))
+    assert with_prediction.shape[0] == layout.height
+    assert count_colour(legend_area(with_prediction, layout), purple) > 20
+
+
+def test_header_counts_every_class_of_the_config() -> None:
+    sample = sample_of([EXAMPLE[MapClass.DIVIDER], CENTERLINE, CENTERLINE], FOUR)
+    summary = _header_lines(sample, FOUR, True, None, None, 0.4)[2]
+    assert "3 instances (1 divider, 0 ped_crossing, 0 boundary, 2 centerline)" in summary
+    three = _header_lines(sample_of([EXAMPLE[MapClass.DIVIDER]]), CONFIG, True, None, None, 0.4)
+    assert "(1 divider, 0 ped_crossing, 0 boundary) |" in three[2]
+
+
+def test_class_without_a_place_in_the_config_is_named() -> None:
+    sample = sample_of([CENTERLINE], FOUR)
+    with pytest.raises(ValueError, match="class id 3 is not one of the config's classes"):
+        render_sample(sample, CONFIG, show_mask=False)

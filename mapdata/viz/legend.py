@@ -1,12 +1,17 @@
-"""The legend under the map: every symbol of the picture with its meaning, laid out in rows."""
+"""The legend under the map: every symbol of the picture with its meaning, laid out in rows.
+
+The class lines listed are the picture's classes (the cache config's, plus any class only the
+shown predictions have), so a four-class cache's picture has a fourth, centerline entry.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from mapdata.types import CLASS_NAMES, MapClass
+from mapdata.types import ALL_CLASS_NAMES, CLASS_NAMES, MapClass
 from mapdata.viz import draw
 from mapdata.viz.layout import FONT_SCALE, MARGIN, ROW_HEIGHT, Layout, text_width
 from mapdata.viz.palette import (
@@ -31,11 +36,20 @@ class LegendItem:
     kind: str  # which swatch to draw: line, pred, start, end, arrow, points, tint, frame, ego
     label: str
     colour: Colour = INK
+    classes: tuple[str, ...] = ()  # "pred": one dash per class, in its prediction colour
 
 
-ITEMS: tuple[LegendItem, ...] = (
-    *(LegendItem("line", name, GT_COLOURS[MapClass(i)]) for i, name in enumerate(CLASS_NAMES)),
-    LegendItem("pred", "prediction (score)"),
+def legend_items(classes: Sequence[str] = CLASS_NAMES) -> tuple[LegendItem, ...]:
+    """The items of a picture of `classes` (names, in id order)."""
+    lines = (
+        LegendItem("line", name, GT_COLOURS[MapClass(ALL_CLASS_NAMES.index(name))])
+        for name in classes
+    )
+    predictions = LegendItem("pred", "prediction (score)", INK, tuple(classes))
+    return (*lines, predictions, *SYMBOLS)
+
+
+SYMBOLS: tuple[LegendItem, ...] = (
     LegendItem("start", "start"),
     LegendItem("end", "end"),
     LegendItem("arrow", "direction"),
@@ -50,11 +64,12 @@ def item_width(item: LegendItem) -> int:
     return SWATCH + SWATCH_GAP + text_width(item.label)
 
 
-def flow(width: int) -> list[list[tuple[LegendItem, int]]]:
-    """Items placed left to right, wrapping at the image width: rows of (item, left x)."""
+def flow(width: int, classes: Sequence[str] = CLASS_NAMES) -> list[list[tuple[LegendItem, int]]]:
+    """Items of a picture of `classes` placed left to right, wrapping at the image width:
+    rows of (item, left x)."""
     rows: list[list[tuple[LegendItem, int]]] = [[]]
     x = MARGIN
-    for item in ITEMS:
+    for item in legend_items(classes):
         w = item_width(item)
         if rows[-1] and x + w > width - MARGIN:
             rows.append([])
@@ -64,8 +79,8 @@ def flow(width: int) -> list[list[tuple[LegendItem, int]]]:
     return rows
 
 
-def draw_legend(image: np.ndarray, layout: Layout) -> None:
-    for row_index, row in enumerate(flow(layout.width)):
+def draw_legend(image: np.ndarray, layout: Layout, classes: Sequence[str] = CLASS_NAMES) -> None:
+    for row_index, row in enumerate(flow(layout.width, classes)):
         middle = layout.legend_top + row_index * ROW_HEIGHT + ROW_HEIGHT // 2
         for item, x in row:
             _swatch(image, item, x, middle)
@@ -78,8 +93,10 @@ def _swatch(image: np.ndarray, item: LegendItem, x: int, middle: int) -> None:
     if item.kind == "line":
         draw.polyline(image, line, item.colour, 3)
     elif item.kind == "pred":
-        for i, colour in enumerate(PRED_COLOURS.values()):
-            dash = np.array([[x + 8 * i, middle], [x + 8 * i + 5, middle]], dtype=np.float64)
+        step = (SWATCH + 3) // max(1, len(item.classes))  # 8 px for three classes, 6 for four
+        for i, name in enumerate(item.classes):
+            colour = PRED_COLOURS[MapClass(ALL_CLASS_NAMES.index(name))]
+            dash = np.array([[x + step * i, middle], [x + step * i + step - 3, middle]], float)
             draw.polyline(image, dash, colour, 2)
     elif item.kind == "start":
         draw.disc(image, centre, 4.5, EGO, INK)

@@ -1,9 +1,10 @@
 """The fixed colours of `mapdata show` pictures (RGB), one per class for GT and for predictions.
 
-GT uses the MapTR-family convention (divider orange, ped_crossing blue, boundary green);
-predictions use a darker shade of the same hue, so a picture with both reads class by colour
-and GT vs prediction by shade and line style (solid vs dashed). No two colours below are equal,
-and none equals a colour that anti-aliasing or the mask tint can make, so the presence of a
+GT uses the MapTR-family convention (divider orange, ped_crossing blue, boundary green), and
+purple for the optional centerline (class 3); predictions use a darker shade of the same hue,
+so a picture with both reads class by colour and GT vs prediction by shade and line style
+(solid vs dashed). No two colours below are equal, and none equals a colour that
+anti-aliasing or the mask tint can make, so the presence of a
 class in a picture can be checked by exact colour.
 """
 
@@ -17,11 +18,13 @@ GT_COLOURS: dict[MapClass, Colour] = {
     MapClass.DIVIDER: (255, 140, 0),
     MapClass.PED_CROSSING: (30, 100, 235),
     MapClass.BOUNDARY: (0, 165, 70),
+    MapClass.CENTERLINE: (150, 50, 210),
 }
 PRED_COLOURS: dict[MapClass, Colour] = {
     MapClass.DIVIDER: (150, 70, 0),
     MapClass.PED_CROSSING: (20, 40, 140),
     MapClass.BOUNDARY: (0, 85, 30),
+    MapClass.CENTERLINE: (80, 20, 120),
 }
 # Tint of a one-channel (merged) mask, which has no class.
 MERGED_MASK_COLOUR: Colour = (120, 120, 120)

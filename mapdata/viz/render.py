@@ -14,7 +14,7 @@ import numpy as np
 import shapely
 
 from mapdata.geometry import line_parts, roi_box
-from mapdata.types import CLASS_NAMES, GTConfig, MapClass, MapSample
+from mapdata.types import ALL_CLASS_NAMES, GTConfig, MapClass, MapSample
 from mapdata.viz import draw
 from mapdata.viz.layout import (
     MARGIN,
@@ -66,11 +66,13 @@ def render_sample(
     circle (a closed ring has only the start: it ends where it starts); the fixed-number points
     as dots; the BEV mask as a translucent tint per class; the ROI frame, a 10 m grid, the ego
     at the frame origin; predictions with score ≥ `score_threshold` dashed in a darker shade,
-    labelled with their score. Header: sample id, metadata, counts; legend below the map.
+    labelled with their score. Header: sample id, metadata, counts per class of `config`;
+    legend below the map (the config's classes, plus any other class a shown prediction has).
     """
     _check_sample(sample, config)
     shown = _shown_predictions(predictions, score_threshold, sample.sample_id)
-    layout = make_layout(config, scale, len(flow(image_width(config, scale))))
+    classes = _legend_classes(config, shown)
+    layout = make_layout(config, scale, len(flow(image_width(config, scale), classes)))
     image = np.full((layout.height, layout.width, 3), BACKGROUND, dtype=np.uint8)
     _draw_grid(image, layout)
     mask = sample.mask if show_mask else None
@@ -82,10 +84,22 @@ def render_sample(
     if shown is not None:
         _draw_predictions(image, layout, shown)
     _draw_header(
-        image, layout, _header_lines(sample, mask is not None, predictions, shown, score_threshold)
+        image,
+        layout,
+        _header_lines(sample, config, mask is not None, predictions, shown, score_threshold),
     )
-    draw_legend(image, layout)
+    draw_legend(image, layout, classes)
     return image
+
+
+def _legend_classes(config: GTConfig, shown: Predictions | None) -> tuple[str, ...]:
+    """The config's class names, and those only shown predictions have, in id order."""
+    predicted = set() if shown is None else {int(c) for c in np.asarray(shown[0]).tolist()}
+    return tuple(
+        name
+        for class_id, name in enumerate(ALL_CLASS_NAMES)
+        if name in config.classes or class_id in predicted
+    )
 
 
 def save_png(image: np.ndarray, path: str | Path) -> Path:
@@ -110,9 +124,13 @@ def _check_sample(sample: MapSample, config: GTConfig) -> None:
             f"sample {sample.sample_id}: {count} classes, {len(sample.instance_polyline)} "
             f"polylines and {len(sample.instance_closed)} closed flags do not match"
         )
-    bad = [int(c) for c in sample.instance_class if not 0 <= int(c) < len(CLASS_NAMES)]
+    known = [ALL_CLASS_NAMES.index(name) for name in config.classes]
+    bad = [int(c) for c in sample.instance_class if int(c) not in known]
     if bad:
-        raise ValueError(f"sample {sample.sample_id}: unknown class id {bad[0]}")
+        raise ValueError(
+            f"sample {sample.sample_id}: class id {bad[0]} is not one of the config's classes "
+            f"{config.classes}"
+        )
     if sample.mask is not None and tuple(sample.mask.shape) != config.raster_shape:
         raise ValueError(
             f"sample {sample.sample_id}: mask shape {tuple(sample.mask.shape)} is not the "
@@ -135,7 +153,7 @@ def _shown_predictions(
         )
     for index, (class_id, line) in enumerate(zip(classes.tolist(), polylines, strict=True)):
         coords = np.asarray(line)
-        if not 0 <= int(class_id) < len(CLASS_NAMES):
+        if not 0 <= int(class_id) < len(ALL_CLASS_NAMES):
             raise ValueError(f"predictions for {sample_id}: #{index} has class id {class_id}")
         if coords.ndim != 2 or coords.shape[1] < 2 or len(coords) < 2:
             raise ValueError(
@@ -252,16 +270,17 @@ def visible_parts(polyline: np.ndarray, roi: tuple[float, float, float, float]) 
 
 def _header_lines(
     sample: MapSample,
+    config: GTConfig,
     mask_drawn: bool,
     predictions: Predictions | None,
     shown: Predictions | None,
     threshold: float,
 ) -> list[str]:
     counts = np.bincount(
-        np.asarray(sample.instance_class, dtype=np.int64), minlength=len(CLASS_NAMES)
+        np.asarray(sample.instance_class, dtype=np.int64), minlength=len(ALL_CLASS_NAMES)
     )
     per_class = ", ".join(
-        f"{n} {name}" for n, name in zip(counts.tolist(), CLASS_NAMES, strict=True)
+        f"{counts[ALL_CLASS_NAMES.index(name)]} {name}" for name in config.classes
     )
     summary = f"{sample.num_instances} instances ({per_class})"
     if not mask_drawn:
