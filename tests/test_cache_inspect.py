@@ -12,7 +12,7 @@ import pytest
 from mapdata.cache.writer import CacheWriter
 from mapdata.cli.inspect_cmd import inspect_main
 from mapdata.synthetic.cache_samples import synthetic_samples
-from mapdata.types import Discard, GTConfig
+from mapdata.types import ALL_CLASS_NAMES, Discard, GTConfig
 
 
 @pytest.fixture
@@ -69,3 +69,19 @@ def test_cli_exit_codes_as_a_subprocess(cache_dir: Path, tmp_path: Path, repo_ro
     assert b"no manifest.json" in missing.stderr
     bad_args = subprocess.run([*command], env=env, capture_output=True)
     assert bad_args.returncode == 2
+
+
+def test_summary_counts_instances_per_class_of_the_config(
+    cache_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Per-class counts: the config's classes, centerline included in a four-class cache."""
+    assert inspect_main([str(cache_dir)]) == 0
+    assert "instances: 21 (7 divider, 7 ped_crossing, 7 boundary)\n" in capsys.readouterr().out
+    four = GTConfig(classes=ALL_CLASS_NAMES)
+    out = tmp_path / "four"
+    with CacheWriter(out, four, "synthetic", "val", shard_size=2) as writer:
+        for sample in synthetic_samples(5, four, counts=(2, 1, 0, 3)):
+            writer.add(sample)
+    assert inspect_main([str(out)]) == 0
+    summary = capsys.readouterr().out
+    assert "instances: 30 (10 divider, 5 ped_crossing, 0 boundary, 15 centerline)\n" in summary

@@ -1,6 +1,9 @@
 """`mapdata inspect DIR [--verify]`: summarize a cache; with --verify, check its integrity.
 
-Exit codes: 0 sound, 1 verification found problems, 2 bad arguments or unreadable manifest.
+The summary includes the instance count of every class of the cache's config (centerline
+too when the cache has it), read from the shards' `instance_class` column.
+Exit codes: 0 sound, 1 verification found problems (or a shard's classes are unreadable),
+2 bad arguments or unreadable manifest.
 """
 
 from __future__ import annotations
@@ -8,10 +11,16 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from mapdata.cache.manifest import MANIFEST_NAME, Manifest
 from mapdata.cache.verify import verify_cache
 from mapdata.errors import InputError
+from mapdata.types import ALL_CLASS_NAMES
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,6 +53,32 @@ def summary_lines(manifest: Manifest) -> list[str]:
     ]
 
 
+def class_counts(directory: str | Path, manifest: Manifest) -> dict[str, int]:
+    """Instances per class name of the config, over every shard (InputError naming a shard
+    whose `instance_class` column cannot be read or holds a class the config lacks)."""
+    totals = np.zeros(len(ALL_CLASS_NAMES), np.int64)
+    for shard in manifest.shards:
+        path = Path(directory) / shard.file
+        try:
+            column = pq.read_table(path, columns=["instance_class"])["instance_class"]
+            ids = column.combine_chunks().flatten().to_numpy(zero_copy_only=False)
+        except (OSError, pa.ArrowException, KeyError) as error:
+            raise InputError(path, None, f"cannot read instance_class: {error}") from error
+        known = [ALL_CLASS_NAMES.index(name) for name in manifest.config.classes]
+        bad = ids[~np.isin(ids, known)]
+        if len(bad):
+            raise InputError(
+                path, None, f"class id {int(bad[0])} is not one of {manifest.config.classes}"
+            )
+        totals += np.bincount(ids.astype(np.int64), minlength=len(ALL_CLASS_NAMES))
+    return {name: int(totals[ALL_CLASS_NAMES.index(name)]) for name in manifest.config.classes}
+
+
+def counts_line(counts: dict[str, int]) -> str:
+    per_class = ", ".join(f"{n} {name}" for name, n in counts.items())
+    return f"instances: {sum(counts.values())} ({per_class})"
+
+
 def inspect_main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -53,6 +88,12 @@ def inspect_main(argv: list[str] | None = None) -> int:
         return 2
     for line in summary_lines(manifest):
         print(line)
+    try:
+        print(counts_line(class_counts(args.dir, manifest)))
+    except InputError as error:
+        print(f"problem: {error} (--verify checks every shard)", file=sys.stderr)
+        if not args.verify:
+            return 1
     if not args.verify:
         return 0
     start = time.perf_counter()
