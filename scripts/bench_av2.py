@@ -3,15 +3,16 @@
     PYTHONPATH=. python scripts/bench_av2.py [--root ../shared/fixtures/av2/sensor/val]
         [--rounds 5] [--reference-stride 4] [--json OUT] [--quick]
 
-Frames come from the logs' poses at 10 Hz (the fixtures have no sensor files). Three timings,
-each the median over interleaved rounds of CPU seconds of this process (one thread, so other
-load on a shared machine disturbs it less than wall time; wall time is printed beside it):
+Frames come from the logs' poses at 10 Hz (the fixtures have no sensor files). Each timing is
+the median over interleaved rounds of CPU seconds of this process (one thread, so other load on
+a shared machine disturbs it less than wall time; wall time is printed beside it), for the
+three classes and for the four (with centerlines, GT_SPEC AV2 rule 4):
 - `fast GT`: index each log's map, then all its frames' instances (`log_instances`);
 - `fast sample`: the same plus the core's `make_sample` (resample + rasterize), i.e. a whole
-  `convert_log` minus file reading;
+  `convert_task` minus file reading: the end-to-end rate;
 - `reference`: `tests/reference/av2.py` on every `--reference-stride`-th frame (it is slow).
-The speed-up is fast GT over reference, frames/s against frames/s, the median of the rounds'
-ratios (each round times both paths back to back).
+Speed-ups are fast over reference of the same class set, frames/s against frames/s, the median
+of the rounds' ratios (each round times every path back to back).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one worker = one thread, before numpy loads
 
 import json
+import logging
 import statistics
 import sys
 from collections.abc import Callable
@@ -37,7 +39,7 @@ from mapdata.converters.av2.gt import log_instances  # noqa: E402
 from mapdata.converters.av2.index import LogIndex  # noqa: E402
 from mapdata.converters.av2.log_map import LogMap, load_log_map  # noqa: E402
 from mapdata.sample import make_sample  # noqa: E402
-from mapdata.types import GTConfig  # noqa: E402
+from mapdata.types import ALL_CLASS_NAMES, GTConfig  # noqa: E402
 from tests.reference.av2 import reference_instances  # noqa: E402
 
 Log = tuple[LogMap, list[np.ndarray]]
@@ -86,7 +88,7 @@ def reference(logs: list[Log], config: GTConfig, stride: int) -> int:
     count = 0
     for log_map, poses in logs:
         for pose in poses[::stride]:
-            reference_instances(log_map, pose, config.roi)
+            reference_instances(log_map, pose, config.roi, centerlines=config.has_centerline)
             count += 1
     return count
 
@@ -114,17 +116,20 @@ def main(argv: list[str] | None = None) -> int:
     if not args.root.is_dir():
         print(f"no AV2 logs at {args.root}", file=sys.stderr)
         return 2
-    config = GTConfig()
+    # Every round re-indexes the logs and would repeat their warnings (missing lane links).
+    logging.getLogger("mapdata").setLevel(logging.ERROR)
+    three, four = GTConfig(), GTConfig(classes=ALL_CLASS_NAMES)
     logs = load_logs(args.root, args.hz)
-    fast_gt(logs, config)  # warm-up: imports, caches
-    runs: dict[str, Callable[[], int]] = {
-        "fast GT": lambda: fast_gt(logs, config),
-        "fast sample": lambda: fast_sample(logs, config),
-        "reference": lambda: reference(logs, config, args.reference_stride),
-    }
-    # Rounds interleave the three paths, so a change of load on a shared machine hits all alike.
+    fast_gt(logs, four)  # warm-up: imports, caches
+    stride = args.reference_stride
+    runs: dict[str, Callable[[], int]] = {}
+    for label, config in (("3 classes", three), ("4 classes", four)):
+        runs[f"fast GT, {label}"] = lambda c=config: fast_gt(logs, c)
+        runs[f"fast sample, {label}"] = lambda c=config: fast_sample(logs, c)
+        runs[f"reference, {label}"] = lambda c=config: reference(logs, c, stride)
+    # Rounds interleave the paths, so a change of load on a shared machine hits all alike.
     times: dict[str, tuple[int, list[float], list[float]]] = {k: (0, [], []) for k in runs}
-    ratios = []
+    ratios: dict[str, list[float]] = {}
     for _ in range(args.rounds):
         rates = {}
         for name, path in runs.items():
@@ -132,23 +137,29 @@ def main(argv: list[str] | None = None) -> int:
             frames, cpu, wall = one.result, one.cpu, one.wall
             times[name] = (frames, [*times[name][1], cpu], [*times[name][2], wall])
             rates[name] = frames / cpu
-        ratios.append(rates["fast GT"] / rates["reference"])
+        for label in ("3 classes", "4 classes"):
+            for fast in ("fast GT", "fast sample"):
+                key = f"{fast} / reference, {label}"
+                ratios.setdefault(key, []).append(
+                    rates[f"{fast}, {label}"] / rates[f"reference, {label}"]
+                )
     results = {name: summarize(*value) for name, value in times.items()}
-    speedup = statistics.median(ratios)
-    print(f"{len(logs)} logs, {results['fast GT']['frames']} frames at {args.hz:g} Hz, 1 worker")
-    print(f"{'path':<12} {'frames':>7} {'CPU s':>8} {'frames/s (CPU)':>15} {'frames/s (wall)':>16}")
+    frames = results["fast GT, 3 classes"]["frames"]
+    print(f"{len(logs)} logs, {frames} frames at {args.hz:g} Hz, 1 worker, 1 thread")
+    print(f"{'path':<24} {'frames':>7} {'CPU s':>8} {'frames/s (CPU)':>15} {'frames/s (wall)':>16}")
     for name, r in results.items():
         print(
-            f"{name:<12} {r['frames']:>7} {r['cpu_s']:>8.3f} {r['fps_cpu']:>15.1f} "
+            f"{name:<24} {r['frames']:>7} {r['cpu_s']:>8.3f} {r['fps_cpu']:>15.1f} "
             f"{r['fps_wall']:>16.1f}"
         )
-    low, high = min(ratios), max(ratios)
-    print(
-        f"speed-up fast GT / reference: {speedup:.1f}x (median of {args.rounds} rounds' "
-        f"CPU-time ratios; range {low:.1f}-{high:.1f}x)"
-    )
+    speedups = {key: statistics.median(values) for key, values in ratios.items()}
+    for key, values in ratios.items():
+        print(
+            f"speed-up {key}: {speedups[key]:.1f}x (median of {args.rounds} rounds' CPU-time "
+            f"ratios; range {min(values):.1f}-{max(values):.1f}x)"
+        )
     if args.json is not None:
-        summary = {"results": results, "speedup": speedup, "round_speedups": ratios}
+        summary = {"results": results, "speedups": speedups, "round_speedups": ratios}
         args.json.write_text(json.dumps(summary, indent=2))
     return 0
 

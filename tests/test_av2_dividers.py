@@ -157,3 +157,24 @@ def test_long_axis_of_a_rectangle_is_its_long_side() -> None:
     rect = shapely.MultiPolygon([shapely.Polygon([(0, 0), (2, 0), (2, 8), (0, 8)])])
     (axis,) = long_axis(np.array([rect], dtype=object))
     assert abs(axis[0]) < 1e-12 and abs(abs(axis[1]) - 8.0) < 1e-12
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.lists(st.lists(grid_point, min_size=2, max_size=4, unique=True), min_size=2, max_size=6),
+    st.floats(0.05, 0.95),
+)
+def test_the_dedup_prefilter_never_drops_a_pair_that_reaches_the_iou(
+    lines: list, threshold: float
+) -> None:
+    from mapdata.converters.av2.gt import _iou_may_reach
+
+    strings = np.array([shapely.LineString(np.array(line, float) * 0.7) for line in lines])
+    buffers = shapely.buffer(strings, 1.0, cap_style="flat", join_style="mitre")
+    i, j = (a.ravel() for a in np.triu_indices(len(lines), 1))
+    areas = shapely.area(buffers)
+    inter = shapely.area(shapely.intersection(buffers[i], buffers[j]))
+    union = areas[i] + areas[j] - inter
+    iou = np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
+    may = _iou_may_reach(shapely.bounds(buffers), areas, i, j, threshold)
+    assert not (iou >= threshold)[~may].any()  # pruned pairs are below the threshold

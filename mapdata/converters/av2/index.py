@@ -24,6 +24,7 @@ from mapdata.converters.av2.log_map import LogMap
 LOGGER = logging.getLogger(__name__)
 SIMPLIFY_TOLERANCE_M = 0.2
 LAYER_NAMES = ("lane_segment", "pedestrian_crossing", "drivable_area")
+NAMED_IN_WARNING = 10  # missing lane links named in the warning; `LogIndex.missing_links` has all
 
 
 def _invalid_records(log_map: LogMap, layers: np.ndarray, records: np.ndarray) -> list[str]:
@@ -193,12 +194,15 @@ class LogIndex:
     def _first_centerlines(self) -> np.ndarray:
         """Every segment's centerline, once per log; warns of the links it cannot follow."""
         log_map = self.log_map
-        if self.missing_links:
+        missing = self.missing_links
+        if missing:
+            more = len(missing) - NAMED_IN_WARNING
             LOGGER.warning(
-                "log %s (%s): skipped %d lane links to segments not in the map: %s",
+                "log %s (%s): skipped %d lane links to segments not in the map: %s%s",
                 log_map.log_id,
                 log_map.path,
-                len(self.missing_links),
-                ", ".join(self.missing_links),
+                len(missing),
+                ", ".join(missing[:NAMED_IN_WARNING]),
+                f" and {more} more" if more > 0 else "",
             )
         return lane_centerlines(log_map.lane_left, log_map.lane_right)
