@@ -156,6 +156,10 @@ class CameraRecord:
     height: int
     intrinsics: np.ndarray  # [3, 3]
     cam2ego: np.ndarray  # [4, 4], ego_from_camera (the cache column's name)
+    # global_from_ego at the image's own timestamp (format 2; None where not recorded).
+    ego2global: np.ndarray | None = None
+    # The dataset's id of the image record (nuScenes sample_data token); None where it has none.
+    token: str | None = None
 
 
 @dataclass
@@ -182,6 +186,11 @@ class MapSample:
     instance_polyline: list[np.ndarray] = field(default_factory=list)
     instance_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3), np.float32))
     mask: np.ndarray | None = None
+    # Format 2 (None where not recorded): the lidar sweep's file relative to the dataset root,
+    # and the previous / next sample of the scene in time order ("" at the scene's ends).
+    lidar_path: str | None = None
+    prev_sample_id: str | None = None
+    next_sample_id: str | None = None
 
     @property
     def num_instances(self) -> int:

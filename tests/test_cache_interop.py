@@ -77,4 +77,4 @@ def test_pandas_and_schema_metadata(cache_dir: Path) -> None:
         "timestamp_ns",
     ]
     metadata = pq.read_schema(cache_dir / "part-00000.parquet").metadata
-    assert metadata[b"mapdata.format_version"] == b"1"
+    assert metadata[b"mapdata.format_version"] == b"2"

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from mapdata.cache.schema import column_array, list_offsets
+from mapdata.cache.arrow import column_array, list_offsets
 from mapdata.errors import InputError
 from mapdata.types import GTConfig, MapSample
 

@@ -25,7 +25,13 @@ import pyarrow.parquet as pq
 
 from mapdata.cache.batch import SampleBatch, table_to_batch
 from mapdata.cache.manifest import MANIFEST_NAME, Manifest
-from mapdata.cache.schema import COLUMN_NAMES, INDEX_COLUMNS, empty_table, table_to_samples
+from mapdata.cache.schema import (
+    COLUMN_NAMES,
+    INDEX_COLUMNS,
+    empty_table,
+    table_to_samples,
+    with_columns,
+)
 from mapdata.errors import InputError
 from mapdata.types import GTConfig, MapSample
 
@@ -48,6 +54,13 @@ def _open_parquet(path: Path) -> pq.ParquetFile:
         raise InputError(path, None, "shard listed in the manifest is missing") from None
     except (OSError, pa.ArrowException) as error:
         raise InputError(path, None, f"unreadable (truncated or corrupt?): {error}") from error
+
+
+def _stored(parquet: pq.ParquetFile, columns: list[str]) -> list[str]:
+    """The requested columns this shard holds (a shard of an older format lacks the newer
+    ones; the reader adds them as null columns)."""
+    names = set(parquet.schema_arrow.names)
+    return [name for name in columns if name in names]
 
 
 INTERVAL_SCOPES = ("split", "scene")
@@ -207,26 +220,31 @@ class MapCache:
         self, shard: int, parquet: pq.ParquetFile, group: int | None, columns: list[str]
     ) -> pa.Table:
         path = self.path / self._manifest.shards[shard].file
+        stored = _stored(parquet, columns)
         try:
             if group is None:
-                return parquet.read(columns=columns, use_threads=False)
-            return parquet.read_row_group(group, columns=columns, use_threads=False)
+                table = parquet.read(columns=stored, use_threads=False)
+            else:
+                table = parquet.read_row_group(group, columns=stored, use_threads=False)
         except (OSError, pa.ArrowException) as error:
             where = "" if group is None else f" (row group {group})"
             raise InputError(path, None, f"corrupt shard data{where}: {error}") from error
+        return table if stored == columns else with_columns(table, self.config, columns)
 
     def _read_groups(
         self, shard: int, groups: list[int], columns: list[str] | None = None
     ) -> pa.Table:
         path = self.path / self._manifest.shards[shard].file
+        wanted = self._columns if columns is None else columns
+        parquet = self._file(shard)
+        stored = _stored(parquet, wanted)
         try:
-            return self._file(shard).read_row_groups(
-                groups, columns=self._columns if columns is None else columns, use_threads=False
-            )
+            table = parquet.read_row_groups(groups, columns=stored, use_threads=False)
         except (OSError, pa.ArrowException) as error:
             raise InputError(
                 path, None, f"corrupt shard data (row groups {groups}): {error}"
             ) from error
+        return table if stored == wanted else with_columns(table, self.config, wanted)
 
     def _row_group(self, shard: int, group: int) -> pa.Table:
         key = (shard, group)

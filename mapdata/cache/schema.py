@@ -14,11 +14,25 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from mapdata.cache.arrow import (
+    column_array,
+    fixed_list,
+    fixed_values,
+    list_offsets,
+    offsets_array,
+)
+from mapdata.cache.format2 import (
+    FORMAT_2_FIELDS,
+    SAMPLE_STRING_COLUMNS,
+    camera_values,
+    format2_arrays,
+)
 from mapdata.errors import InputError
 from mapdata.types import CameraRecord, GTConfig, MapSample
 
-# Bump when the shard schema or the manifest layout changes incompatibly.
-FORMAT_VERSION = 1
+# Bump when the shard schema or the manifest layout changes. 2 added FORMAT_2_COLUMNS; shards
+# of format 1 lack them and read them as null (None).
+FORMAT_VERSION = 2
 
 # Columns always read by the reader (its index); the rest are optional projections.
 INDEX_COLUMNS = ("sample_id", "scene_id", "timestamp_ns")
@@ -54,6 +68,7 @@ def cache_schema(config: GTConfig) -> pa.Schema:
             ("instance_polyline", pa.list_(pa.list_(pa.list_(pa.float32(), 3)))),
             ("instance_points", pa.list_(pa.list_(pa.float32(), config.num_points * 3))),
             ("mask", pa.binary()),
+            *FORMAT_2_FIELDS,
         ]
     )
 
@@ -112,16 +127,18 @@ def check_sample(sample: MapSample, config: GTConfig, where: str | Path) -> None
             fail(f"cameras[{j}].intrinsics must be [3, 3]")
         if np.asarray(camera.cam2ego).shape != (4, 4):
             fail(f"cameras[{j}].cam2ego must be [4, 4]")
-
-
-def _offsets(counts: Sequence[int] | np.ndarray) -> pa.Array:
-    offsets = np.zeros(len(counts) + 1, dtype=np.int32)
-    np.cumsum(counts, out=offsets[1:])
-    return pa.array(offsets)
-
-
-def _fixed(values: np.ndarray, size: int, value_type: pa.DataType) -> pa.FixedSizeListArray:
-    return pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1), type=value_type), size)
+        if camera.ego2global is not None and np.asarray(camera.ego2global).shape != (4, 4):
+            fail(f"cameras[{j}].ego2global must be [4, 4] or None")
+        if camera.token is not None and not isinstance(camera.token, str):
+            fail(f"cameras[{j}].token must be a str or None")
+    for name in ("ego2global", "token"):
+        present = [getattr(camera, name) is not None for camera in sample.cameras]
+        if any(present) and not all(present):
+            fail(f"cameras[{present.index(False)}].{name} is None while other cameras have one")
+    for name in ("lidar_path", "prev_sample_id", "next_sample_id"):
+        value = getattr(sample, name)
+        if value is not None and not isinstance(value, str):
+            fail(f"{name} must be a str or None, got {type(value).__name__}")
 
 
 def _cameras_array(samples: Sequence[MapSample]) -> pa.ListArray:
@@ -135,12 +152,12 @@ def _cameras_array(samples: Sequence[MapSample]) -> pa.ListArray:
             pa.array([int(c.timestamp_ns) for c in cameras], pa.int64()),
             pa.array([int(c.width) for c in cameras], pa.int32()),
             pa.array([int(c.height) for c in cameras], pa.int32()),
-            _fixed(intrinsics, 9, pa.float64()),
-            _fixed(cam2ego, 16, pa.float64()),
+            fixed_list(intrinsics, 9, pa.float64()),
+            fixed_list(cam2ego, 16, pa.float64()),
         ],
         fields=list(CAMERA_TYPE),
     )
-    return pa.ListArray.from_arrays(_offsets([len(s.cameras) for s in samples]), struct)
+    return pa.ListArray.from_arrays(offsets_array([len(s.cameras) for s in samples]), struct)
 
 
 def samples_to_table(samples: Sequence[MapSample], config: GTConfig) -> pa.Table:
@@ -159,7 +176,7 @@ def samples_to_table(samples: Sequence[MapSample], config: GTConfig) -> pa.Table
     flat_points = np.concatenate(points) if points else np.zeros((0, values_per_instance))
     classes = np.concatenate([s.instance_class for s in samples]) if samples else np.zeros(0)
     closed = np.concatenate([s.instance_closed for s in samples]) if samples else np.zeros(0)
-    instance_offsets = _offsets(counts)
+    instance_offsets = offsets_array(counts)
     masks = [None if s.mask is None else np.packbits(s.mask, axis=None).tobytes() for s in samples]
     columns = {
         "sample_id": pa.array([s.sample_id for s in samples], pa.string()),
@@ -168,8 +185,8 @@ def samples_to_table(samples: Sequence[MapSample], config: GTConfig) -> pa.Table
         "scene_id": pa.array([s.scene_id for s in samples], pa.string()),
         "location": pa.array([s.location for s in samples], pa.string()),
         "timestamp_ns": pa.array([int(s.timestamp_ns) for s in samples], pa.int64()),
-        "ego2global": _fixed(np.array([s.ego2global for s in samples]), 16, pa.float64()),
-        "lidar2ego": _fixed(np.array([s.lidar2ego for s in samples]), 16, pa.float64()),
+        "ego2global": fixed_list(np.array([s.ego2global for s in samples]), 16, pa.float64()),
+        "lidar2ego": fixed_list(np.array([s.lidar2ego for s in samples]), 16, pa.float64()),
         "cameras": _cameras_array(samples),
         "instance_class": pa.ListArray.from_arrays(
             instance_offsets, pa.array(classes.astype(np.int8), pa.int8())
@@ -180,38 +197,35 @@ def samples_to_table(samples: Sequence[MapSample], config: GTConfig) -> pa.Table
         "instance_polyline": pa.ListArray.from_arrays(
             instance_offsets,
             pa.ListArray.from_arrays(
-                _offsets(vertex_counts), _fixed(flat_vertices, 3, pa.float32())
+                offsets_array(vertex_counts), fixed_list(flat_vertices, 3, pa.float32())
             ),
         ),
         "instance_points": pa.ListArray.from_arrays(
             instance_offsets,
-            _fixed(flat_points.astype(np.float32), values_per_instance, pa.float32()),
+            fixed_list(flat_points.astype(np.float32), values_per_instance, pa.float32()),
         ),
         "mask": pa.array(masks, pa.binary()),
+        **format2_arrays(samples),
     }
     return pa.Table.from_arrays([columns[name] for name in schema.names], schema=schema)
 
 
-def column_array(table: pa.Table, name: str) -> pa.Array:
-    """One column as a single Arrow array (chunks combined only when there are several)."""
-    column = table.column(name)
-    return column.combine_chunks() if column.num_chunks != 1 else column.chunk(0)
-
-
-def list_offsets(array: pa.ListArray) -> np.ndarray:
-    """Offsets (int64) of a (possibly sliced) list array, relative to `array.flatten()`."""
-    offsets = np.asarray(array.offsets, dtype=np.int64)
-    return offsets - offsets[0]
+def with_columns(table: pa.Table, config: GTConfig, names: Sequence[str]) -> pa.Table:
+    """`table` with exactly these columns of the shard schema, in this order: a column the
+    table lacks (a shard of an older format) comes back all null."""
+    schema = cache_schema(config)
+    present = set(table.column_names)
+    columns = [
+        table.column(name) if name in present else pa.nulls(table.num_rows, schema.field(name).type)
+        for name in names
+    ]
+    return pa.Table.from_arrays(columns, schema=pa.schema([schema.field(n) for n in names]))
 
 
 def empty_table(config: GTConfig, names: Sequence[str]) -> pa.Table:
     """A table of no rows with these columns of the shard schema."""
     schema = cache_schema(config)
     return pa.schema([schema.field(name) for name in names]).empty_table()
-
-
-def _fixed_values(array: pa.FixedSizeListArray, shape: tuple[int, ...]) -> np.ndarray:
-    return array.flatten().to_numpy(zero_copy_only=False).reshape(shape)
 
 
 def _unpack_mask(blob: bytes | None, config: GTConfig) -> np.ndarray | None:
@@ -223,7 +237,9 @@ def _unpack_mask(blob: bytes | None, config: GTConfig) -> np.ndarray | None:
     return np.unpackbits(bits, count=size).reshape(shape)
 
 
-def _cameras_from_array(array: pa.ListArray) -> list[list[CameraRecord]]:
+def _cameras_from_array(
+    array: pa.ListArray, table: pa.Table | None = None
+) -> list[list[CameraRecord]]:
     offsets = list_offsets(array)
     struct = array.flatten()
     names = struct.field("name").to_pylist()
@@ -231,11 +247,25 @@ def _cameras_from_array(array: pa.ListArray) -> list[list[CameraRecord]]:
     stamps = struct.field("timestamp_ns").to_pylist()
     widths = struct.field("width").to_pylist()
     heights = struct.field("height").to_pylist()
-    intrinsics = _fixed_values(struct.field("intrinsics"), (-1, 3, 3))
-    cam2ego = _fixed_values(struct.field("cam2ego"), (-1, 4, 4))
+    intrinsics = fixed_values(struct.field("intrinsics"), (-1, 3, 3))
+    cam2ego = fixed_values(struct.field("cam2ego"), (-1, 4, 4))
+    no_values: list[object] = [None] * len(names)
+    poses = (
+        no_values if table is None else camera_values(table, "camera_ego2global", offsets, "pose")
+    )
+    tokens = no_values if table is None else camera_values(table, "camera_token", offsets, "str")
+    poses, tokens = poses or no_values, tokens or no_values
     records = [
         CameraRecord(
-            names[j], paths[j], stamps[j], widths[j], heights[j], intrinsics[j], cam2ego[j]
+            names[j],
+            paths[j],
+            stamps[j],
+            widths[j],
+            heights[j],
+            intrinsics[j],
+            cam2ego[j],
+            poses[j],  # type: ignore[arg-type]
+            tokens[j],  # type: ignore[arg-type]
         )
         for j in range(len(names))
     ]
@@ -246,7 +276,8 @@ def table_to_samples(table: pa.Table, config: GTConfig, *, with_mask: bool) -> l
     """Decode rows of a shard table into MapSamples (numpy arrays, views where possible).
 
     Columns missing from `table` (projected away) get empty values: "" for strings, 0 for
-    timestamp_ns, NaN matrices for poses, no cameras, no instances, mask None.
+    timestamp_ns, NaN matrices for poses, no cameras, no instances, mask None; the format-2
+    columns (absent or null in older shards) give None.
     """
     n = table.num_rows
     names = set(table.column_names)
@@ -262,16 +293,22 @@ def table_to_samples(table: pa.Table, config: GTConfig, *, with_mask: bool) -> l
         stamps = column_array(table, "timestamp_ns").to_numpy().tolist()
     unknown_pose = np.full((n, 4, 4), np.nan)
     ego2global = (
-        _fixed_values(column_array(table, "ego2global"), (n, 4, 4))
+        fixed_values(column_array(table, "ego2global"), (n, 4, 4))
         if "ego2global" in names
         else unknown_pose
     )
     lidar2ego = (
-        _fixed_values(column_array(table, "lidar2ego"), (n, 4, 4))
+        fixed_values(column_array(table, "lidar2ego"), (n, 4, 4))
         if "lidar2ego" in names
         else unknown_pose
     )
-    cameras = _cameras_from_array(column_array(table, "cameras")) if "cameras" in names else None
+    cameras = (
+        _cameras_from_array(column_array(table, "cameras"), table) if "cameras" in names else None
+    )
+    lidar_paths, prevs, nexts = (
+        column_array(table, name).to_pylist() if name in names else [None] * n
+        for name in SAMPLE_STRING_COLUMNS
+    )
 
     instance_offsets: np.ndarray | None = None
     classes = closed = points = None
@@ -286,14 +323,14 @@ def table_to_samples(table: pa.Table, config: GTConfig, *, with_mask: bool) -> l
     if "instance_points" in names:
         array = column_array(table, "instance_points")
         instance_offsets = list_offsets(array)
-        points = _fixed_values(array.flatten(), (-1, config.num_points, 3))
+        points = fixed_values(array.flatten(), (-1, config.num_points, 3))
     polylines: list[np.ndarray] | None = None
     if "instance_polyline" in names:
         array = column_array(table, "instance_polyline")
         instance_offsets = list_offsets(array)
         lines = array.flatten()
         vertex_offsets = list_offsets(lines)
-        vertices = _fixed_values(lines.flatten(), (-1, 3))
+        vertices = fixed_values(lines.flatten(), (-1, 3))
         bounds = vertex_offsets.tolist()
         polylines = [vertices[a:b] for a, b in itertools.pairwise(bounds)]
     masks = column_array(table, "mask").to_pylist() if with_mask else [None] * n
@@ -311,6 +348,9 @@ def table_to_samples(table: pa.Table, config: GTConfig, *, with_mask: bool) -> l
             lidar2ego=lidar2ego[i],
             cameras=cameras[i] if cameras is not None else [],
             mask=_unpack_mask(masks[i], config),
+            lidar_path=lidar_paths[i],
+            prev_sample_id=prevs[i],
+            next_sample_id=nexts[i],
         )
         if instance_offsets is not None:
             lo, hi = instance_offsets[i], instance_offsets[i + 1]

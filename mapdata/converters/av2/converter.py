@@ -2,16 +2,17 @@
 
 `Av2Converter.list_tasks` lists the logs of a split (the baseline's broken-map logs left out
 unless asked); `convert_task` reads the log's map once, indexes it, picks the frames and builds
-each frame's GT with the core's `make_sample`, all frames of the log in one batch. Bad input
-raises `InputError` (that log fails, others go on); frames that cannot become samples are
-returned as counted `Discard`s.
+each frame's GT with the core's `make_sample`, all frames of the log in one batch, plus what
+an info-pickle export needs (lidar file, camera-time ego poses, prev/next frame of the log).
+Bad input raises `InputError` (that log fails, others go on); frames that cannot become
+samples are returned as counted `Discard`s.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import metadata
 from pathlib import Path
 from typing import Self
@@ -140,12 +141,18 @@ class Av2Converter(DatasetConverter):
         results: list[tuple[int, MapSample | Discard]] = [
             (int(d.sample_id.rsplit("/", 1)[1]), d) for d in discards
         ]
+        ids = [f"{log_dir.name}/{spec.timestamp_ns}" for spec in specs]  # in time order
+        neighbours = {
+            sample_id: (ids[i - 1] if i else "", ids[i + 1] if i + 1 < len(ids) else "")
+            for i, sample_id in enumerate(ids)
+        }
         todo = [spec for spec in specs if f"{log_dir.name}/{spec.timestamp_ns}" not in skip_ids]
         city_from_ego = poses.matrices[[spec.pose_index for spec in todo]]
         instances = log_instances(index, city_from_ego, self.config)  # all frames in one batch
         for spec, pose, frame in zip(todo, city_from_ego, instances, strict=True):
+            sample_id = f"{log_dir.name}/{spec.timestamp_ns}"
             sample = make_sample(
-                sample_id=f"{log_dir.name}/{spec.timestamp_ns}",
+                sample_id=sample_id,
                 dataset=self.name,
                 split=self.split,
                 scene_id=log_dir.name,
@@ -156,6 +163,10 @@ class Av2Converter(DatasetConverter):
                 cameras=spec.cameras,
                 instances=frame,
                 config=self.config,
+            )
+            prev_id, next_id = neighbours[sample_id]
+            sample = replace(
+                sample, lidar_path=spec.lidar_path, prev_sample_id=prev_id, next_sample_id=next_id
             )
             results.append((spec.timestamp_ns, sample))
         results.sort(key=lambda item: item[0])

@@ -59,11 +59,13 @@ class Calibration:
 
 @dataclass(frozen=True)
 class FrameSpec:
-    """One frame to convert: its sample time, the pose row, its camera records."""
+    """One frame to convert: its sample time, the pose row, its camera records, and its lidar
+    sweep's file relative to the dataset root (None in `poses` mode)."""
 
     timestamp_ns: int
     pose_index: int
     cameras: list[CameraRecord]
+    lidar_path: str | None = None
 
 
 def _se3(quat_wxyz: np.ndarray, translation: np.ndarray) -> np.ndarray:
@@ -223,10 +225,13 @@ def sensor_frames(
         folder = log_dir / "sensors" / "cameras" / camera
         stamps = sensor_timestamps(folder, ".jpg")
         if len(stamps) == 0:
-            camera_hits.append((camera, None, None))
+            camera_hits.append((camera, None, None, None))
             continue
         index, gap = nearest(stamps, sweeps)
-        camera_hits.append((camera, stamps[index], gap <= CAMERA_TOLERANCE_NS))
+        # The ego pose at the image's own time: the nearest pose (exact where the pose stream
+        # has the image's timestamp, as the baseline's `get_city_SE3_ego` requires).
+        image_pose, _ = nearest(poses.timestamps_ns, stamps[index])
+        camera_hits.append((camera, stamps[index], gap <= CAMERA_TOLERANCE_NS, image_pose))
     frames: list[FrameSpec] = []
     discards: list[Discard] = []
     for k, sweep in enumerate(sweeps.tolist()):
@@ -234,11 +239,11 @@ def sensor_frames(
         if pose_gap[k] > POSE_TOLERANCE_NS:
             discards.append(Discard(sample_id, DiscardReason.POSE_GAP))
             continue
-        if any(ok is None or not ok[k] for _, _, ok in camera_hits):
+        if any(ok is None or not ok[k] for _, _, ok, _ in camera_hits):
             discards.append(Discard(sample_id, DiscardReason.MISSING_CAMERA))
             continue
         records = []
-        for camera, stamps, _ in camera_hits:
+        for camera, stamps, _, image_pose in camera_hits:
             stamp = int(stamps[k])
             intrinsics, width, height = calibration.cameras[camera]
             path = log_dir / "sensors" / "cameras" / camera / f"{stamp}.jpg"
@@ -251,7 +256,9 @@ def sensor_frames(
                     height=height,
                     intrinsics=intrinsics.copy(),
                     cam2ego=calibration.ego_from_sensor[camera].copy(),
+                    ego2global=poses.matrices[image_pose[k]].copy(),
                 )
             )
-        frames.append(FrameSpec(sweep, int(pose_index[k]), records))
+        lidar_path = (lidar_dir / f"{sweep}.feather").relative_to(dataset_root).as_posix()
+        frames.append(FrameSpec(sweep, int(pose_index[k]), records, lidar_path))
     return frames, discards

@@ -2,11 +2,14 @@
 
 GT rules: GT_SPEC "nuScenes rules", applied by `map_index.MapIndex` to all samples of a scene in
 one call. A sample with no map element in its patch is kept with zero instances; a sample
-without the lidar or a camera is a counted discard.
+without the lidar or a camera is a counted discard. Each sample also records what an
+info-pickle export needs: per camera its sample_data token and the ego pose at the image's
+time, the LIDAR_TOP file, the sample's prev/next tokens.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +78,10 @@ class SceneReader:
             height=int(data["height"]),
             intrinsics=intrinsics,
             cam2ego=ego_from_camera,
+            ego2global=pose_matrix(
+                self.nusc.get("ego_pose", data["ego_pose_token"]), self._poses_path
+            ),
+            token=data_token,
         )
 
     def _poses(self, token: str) -> tuple[np.ndarray, np.ndarray] | Discard:
@@ -115,7 +122,7 @@ class SceneReader:
         config: GTConfig,
     ) -> MapSample:
         sample = self.nusc.get("sample", token)
-        return make_sample(
+        built = make_sample(
             sample_id=token,
             dataset=DATASET,
             split=self.split,
@@ -127,6 +134,12 @@ class SceneReader:
             cameras=[self._camera(sample["data"][channel]) for channel in CAMERAS],
             instances=instances,
             config=config,
+        )
+        return replace(
+            built,
+            lidar_path=self.nusc.get("sample_data", sample["data"][LIDAR])["filename"],
+            prev_sample_id=sample["prev"],
+            next_sample_id=sample["next"],
         )
 
 
