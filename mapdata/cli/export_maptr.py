@@ -1,0 +1,66 @@
+"""`export_maptr`: a GT cache -> the MapTR code base's info pickle for that split.
+
+    export_maptr --cache CACHE_DIR --root DATASET_ROOT --out FILE.pkl
+
+FILE.pkl is what hustvl/MapTR maptrv2's `custom_nusc_map_converter.py` (nuScenes:
+`{"infos", "metadata"}`) or `custom_av2_map_converter.py` (AV2: `{"samples"}`) write, with the
+cache's GT as each sample's `annotation`; point the config's `ann_file`s at it (docs/maptr.md).
+DATASET_ROOT is joined in front of every image and lidar path, written as given (relative
+paths stay relative, as the baseline's). Exit codes: 0 done, 1 failed (cannot write), 2 bad
+arguments or bad input (a cache lacking what the pickle needs: the message names it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mapdata.compat.maptr_export import export_maptr
+from mapdata.errors import InputError
+
+PROG = "export_maptr"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=PROG, description="GT cache -> the MapTR code base's info pickle (.pkl)."
+    )
+    parser.add_argument("--cache", required=True, help="GT cache directory (nuScenes or AV2)")
+    parser.add_argument(
+        "--root",
+        required=True,
+        help="dataset root the cache was converted from, as the MapTR config should see it "
+        "(joined in front of the cache's relative image and lidar paths)",
+    )
+    parser.add_argument("--out", required=True, help="info pickle to write")
+    parser.add_argument(
+        "--no-progress", action="store_true", help="no progress bar (default: shown on stderr)"
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        summary = export_maptr(args.cache, args.root, args.out, progress=not args.no_progress)
+    except InputError as error:
+        print(f"{PROG}: bad input: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"{PROG}: cannot write {args.out}: {error}", file=sys.stderr)
+        return 1
+    rate = summary.num_samples / summary.seconds if summary.seconds > 0 else float("inf")
+    print(
+        f"exported {summary.num_samples} samples, {summary.num_instances} instances "
+        f"({summary.dataset}/{summary.split}; annotation classes {', '.join(summary.classes)}) "
+        f"to {summary.out} in {summary.seconds:.2f} s ({rate:.0f} samples/s)"
+    )
+    return 0
+
+
+def run() -> None:
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()

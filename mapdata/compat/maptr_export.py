@@ -1,0 +1,147 @@
+"""A GT cache as the MapTR code base's info pickle, so its configs train from our GT unchanged.
+
+`export_maptr(cache_dir, root, out)` writes what hustvl/MapTR maptrv2's
+`custom_nusc_map_converter.py` / `custom_av2_map_converter.py` write for one split, with the
+cache's GT as each sample's `annotation`: per class name (the cache's classes: divider,
+ped_crossing, boundary, and centerline when the cache has it) a list of float64 vertex arrays
+in MapTR's axes, as those converters write them (nuScenes [K, 2] (x right, y forward) in the
+LIDAR_TOP frame; AV2 [K, 3] (x forward, y left, z up) in the ego frame), our instance order
+within a class. The cache's GT frame must be the baseline's (nuScenes `--origin lidar`, AV2
+`--origin ego`) and its ROI centred. docs/maptr.md lists every key and the deliberate gaps.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import pickle
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mapdata.cache import MapCache
+from mapdata.compat.maptr import maptr_layout
+from mapdata.compat.maptr_export_av2 import AV2_CAMERAS, av2_samples
+from mapdata.compat.maptr_export_nuscenes import NUSCENES_CAMERAS, nuscenes_infos
+from mapdata.compat.maptr_export_table import ExportTable, read_export_table
+from mapdata.errors import InputError
+
+# The GT frame origin of the baseline's annotation per dataset.
+BASELINE_ORIGIN = {"nuscenes": "lidar", "av2": "ego"}
+# Protocol 4: readable by every Python the MapTR code base runs on (3.8+), fast for arrays.
+PICKLE_PROTOCOL = 4
+
+
+@dataclass(frozen=True)
+class ExportSummary:
+    """What `export_maptr` wrote."""
+
+    out: Path
+    dataset: str
+    split: str
+    num_samples: int
+    num_instances: int
+    classes: tuple[str, ...]
+    seconds: float
+
+
+def maptr_annotations(
+    table: ExportTable, class_names: tuple[str, ...], dataset: str
+) -> list[dict[str, list[np.ndarray]]]:
+    """Per sample {class name: [float64 [K, D] vertices in MapTR's axes]}: nuScenes (x right,
+    y forward) = (-y, x), D = 2; AV2 our (x, y, z), D = 3. Every class name is a key."""
+    vertices = table.vertices.astype(np.float64)
+    if dataset == "nuscenes":
+        coords = np.stack([-vertices[:, 1], vertices[:, 0]], axis=1)
+    else:
+        coords = np.ascontiguousarray(vertices)
+    lines = [coords[a:b] for a, b in itertools.pairwise(table.vertex_start.tolist())]
+    classes = table.instance_class.tolist()
+    if classes and max(classes) >= len(class_names):
+        raise ValueError(f"class id {max(classes)} beyond the cache's classes {class_names}")
+    names = [class_names[c] for c in classes]
+    starts = table.instance_start.tolist()
+    annotations = []
+    for b in range(len(table)):
+        annotation: dict[str, list[np.ndarray]] = {name: [] for name in class_names}
+        for i in range(starts[b], starts[b + 1]):
+            annotation[names[i]].append(lines[i])
+        annotations.append(annotation)
+    return annotations
+
+
+def _dataset_kind(cache: MapCache) -> str:
+    dataset = cache.manifest["dataset"]
+    if dataset not in BASELINE_ORIGIN:
+        raise InputError(
+            cache.path, None, f"no MapTR info pickle for dataset {dataset!r} (nuscenes or av2)"
+        )
+    origin = BASELINE_ORIGIN[dataset]
+    if cache.config.origin != origin:
+        raise InputError(
+            cache.path,
+            None,
+            f"the cache's GT frame is origin={cache.config.origin!r}; MapTR's {dataset} "
+            f"annotation is in the {origin} frame: convert with --origin {origin}",
+        )
+    try:
+        maptr_layout(dataset, cache.config)
+    except ValueError as error:
+        raise InputError(cache.path, None, str(error)) from error
+    return dataset
+
+
+def build_maptr_infos(
+    cache: MapCache, root: str, *, progress: bool = False
+) -> tuple[dict[str, Any], ExportTable]:
+    """The pickle's object for the cache's split (paths joined under `root` as given), and
+    the table it was built from."""
+    dataset = _dataset_kind(cache)
+    if dataset == "nuscenes":
+        options = cache.manifest.get("source_options") or {}
+        if "version" not in options:
+            raise InputError(
+                cache.path,
+                None,
+                "the manifest records no nuScenes version (source_options.version), which "
+                "the pickle's metadata needs; rebuild the cache with this mapdata",
+            )
+        table = read_export_table(cache, NUSCENES_CAMERAS, with_tokens=True)
+        annotations = maptr_annotations(table, cache.config.classes, dataset)
+        return (
+            nuscenes_infos(table, annotations, root, str(options["version"]), progress=progress),
+            table,
+        )
+    table = read_export_table(cache, AV2_CAMERAS, with_tokens=False)
+    annotations = maptr_annotations(table, cache.config.classes, dataset)
+    return av2_samples(table, annotations, root, progress=progress), table
+
+
+def export_maptr(
+    cache_dir: str | Path, root: str, out: str | Path, *, progress: bool = False
+) -> ExportSummary:
+    """Write the info pickle of `cache_dir` to `out` (atomically: a temporary file renamed)."""
+    started = time.perf_counter()
+    cache = MapCache(cache_dir)
+    infos, table = build_maptr_infos(cache, root, progress=progress)
+    out = Path(out)
+    temporary = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+    try:
+        with open(temporary, "wb") as f:
+            pickle.dump(infos, f, protocol=PICKLE_PROTOCOL)
+        os.replace(temporary, out)
+    finally:
+        temporary.unlink(missing_ok=True)
+    manifest = cache.manifest
+    return ExportSummary(
+        out=out,
+        dataset=str(manifest["dataset"]),
+        split=str(manifest["split"]),
+        num_samples=len(table),
+        num_instances=len(table.instance_class),
+        classes=tuple(manifest["config"]["classes"]),
+        seconds=time.perf_counter() - started,
+    )

@@ -1,0 +1,187 @@
+"""The columns of a GT cache an info-pickle export reads, as flat numpy arrays, checked complete.
+
+One bulk Arrow read (no per-sample MapSample), rows sorted by (scene, timestamp, sample id) so
+the export's order depends only on the cache's content; what the pickle needs and the cache
+lacks (a cache of format 1, one without cameras, a camera the baseline reads missing) is an
+`InputError` naming the cache, the first sample concerned and what is missing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from mapdata.cache import MapCache
+from mapdata.cache.arrow import column_array, fixed_values, list_offsets
+from mapdata.errors import InputError
+
+COLUMNS = (
+    "sample_id",
+    "scene_id",
+    "location",
+    "timestamp_ns",
+    "ego2global",
+    "lidar2ego",
+    "cameras",
+    "camera_ego2global",
+    "camera_token",
+    "lidar_path",
+    "prev_sample_id",
+    "next_sample_id",
+    "instance_class",
+    "instance_polyline",
+)
+
+
+@dataclass(frozen=True)
+class ExportTable:
+    """B samples, each with the same C cameras in `camera_names` order (C the baseline's).
+
+    Camera arrays are [B, C, ...]; sample b holds instances `instance_start[b] :
+    instance_start[b + 1]`, instance i vertices `vertex_start[i] : vertex_start[i + 1]`.
+    """
+
+    sample_ids: list[str]
+    scene_ids: list[str]
+    locations: list[str]
+    timestamps_ns: np.ndarray  # int64 [B]
+    ego2global: np.ndarray  # float64 [B, 4, 4], global_from_ego at the sample's time
+    lidar2ego: np.ndarray  # float64 [B, 4, 4], ego_from_lidar
+    camera_names: tuple[str, ...]
+    camera_paths: list[list[str]]  # [B][C], relative to the dataset root
+    camera_stamps_ns: np.ndarray  # int64 [B, C]
+    camera_intrinsics: np.ndarray  # float64 [B, C, 3, 3]
+    camera_cam2ego: np.ndarray  # float64 [B, C, 4, 4], ego_from_camera
+    camera_ego2global: np.ndarray  # float64 [B, C, 4, 4], global_from_ego at the image's time
+    camera_tokens: list[list[str]] | None  # [B][C]; None when the cache records none
+    lidar_paths: list[str]
+    prev_ids: list[str]
+    next_ids: list[str]
+    instance_start: np.ndarray  # int64 [B + 1]
+    instance_class: np.ndarray  # int8 [N]
+    vertex_start: np.ndarray  # int64 [N + 1]
+    vertices: np.ndarray  # float32 [V, 3], GT frame
+
+    def __len__(self) -> int:
+        return len(self.sample_ids)
+
+
+def _first_null(array: pa.Array, ids: Sequence[str]) -> str | None:
+    if array.null_count == 0:
+        return None
+    return ids[int(np.flatnonzero(~np.asarray(array.is_valid()))[0])]
+
+
+def _missing(cache: Path, sample_id: str, what: str) -> InputError:
+    return InputError(
+        cache,
+        sample_id,
+        f"the info pickle needs {what}, which this cache does not hold; rebuild it with this "
+        "mapdata (prepare_* --overwrite)",
+    )
+
+
+def _per_camera(
+    array: pa.ListArray, ids: Sequence[str], name: str, cache: Path, counts: np.ndarray
+) -> pa.Array:
+    """The values of a per-camera list column, checked present and aligned with `cameras`."""
+    bad = _first_null(array, ids)
+    if bad is not None:
+        what = {
+            "camera_ego2global": "the ego pose at each camera's timestamp (cache format 2)",
+            "camera_token": "each camera's sample_data token (cache format 2)",
+        }[name]
+        raise _missing(cache, bad, what)
+    if not np.array_equal(np.diff(list_offsets(array)), counts):
+        raise InputError(cache, None, f"column {name!r} is not aligned with 'cameras'")
+    return array.flatten()
+
+
+def _camera_order(
+    names: list[str], counts: np.ndarray, ids: Sequence[str], wanted: Sequence[str], cache: Path
+) -> np.ndarray:
+    """[B, C] flat camera row of each wanted camera of each sample; InputError if one lacks any."""
+    starts = np.r_[0, np.cumsum(counts)]
+    rows = np.zeros((len(ids), len(wanted)), dtype=np.int64)
+    for b in range(len(ids)):
+        own = names[starts[b] : starts[b + 1]]
+        if not own:
+            raise InputError(
+                cache,
+                ids[b],
+                "sample has no cameras (a cache of AV2 --frames poses logs?): the info pickle "
+                f"needs the images of {list(wanted)}; convert the sensor logs (--frames sensor)",
+            )
+        lookup = {name: i for i, name in enumerate(own)}
+        absent = [name for name in wanted if name not in lookup]
+        if absent:
+            raise InputError(cache, ids[b], f"sample lacks the camera(s) {absent}")
+        rows[b] = [starts[b] + lookup[name] for name in wanted]
+    return rows
+
+
+def read_export_table(
+    cache: MapCache, camera_names: Sequence[str], *, with_tokens: bool
+) -> ExportTable:
+    """Every row of `cache` (interval 1) sorted by (scene, timestamp, sample id), the wanted
+    cameras in `camera_names` order; `with_tokens` requires the cameras' record ids."""
+    path = cache.path
+    table = cache.read_columns(COLUMNS)
+    ids = column_array(table, "sample_id").to_pylist()
+    scenes = column_array(table, "scene_id").to_pylist()
+    stamps = column_array(table, "timestamp_ns").to_numpy()
+    order = sorted(range(len(ids)), key=lambda i: (scenes[i], int(stamps[i]), ids[i]))
+    table = table.take(pa.array(order, pa.int64()))
+    ids = [ids[i] for i in order]
+    n = len(ids)
+    for name, what in (
+        ("lidar_path", "the lidar file of each sample (cache format 2)"),
+        ("prev_sample_id", "each sample's previous sample (cache format 2)"),
+        ("next_sample_id", "each sample's next sample (cache format 2)"),
+    ):
+        bad = _first_null(column_array(table, name), ids)
+        if bad is not None:
+            raise _missing(path, bad, what)
+    cameras = column_array(table, "cameras")
+    counts = np.diff(list_offsets(cameras))
+    struct = cameras.flatten()
+    rows = _camera_order(struct.field("name").to_pylist(), counts, ids, camera_names, path)
+    flat = rows.reshape(-1)
+    paths = np.array(struct.field("path").to_pylist(), dtype=object)[flat]
+    poses = _per_camera(
+        column_array(table, "camera_ego2global"), ids, "camera_ego2global", path, counts
+    )
+    tokens = None
+    if with_tokens:
+        values = _per_camera(column_array(table, "camera_token"), ids, "camera_token", path, counts)
+        picked = np.array(values.to_pylist(), dtype=object)[flat]
+        tokens = picked.reshape(n, -1).tolist()
+    classes = column_array(table, "instance_class")
+    lines = column_array(table, "instance_polyline")
+    line_values = lines.flatten()
+    return ExportTable(
+        sample_ids=ids,
+        scene_ids=column_array(table, "scene_id").to_pylist(),
+        locations=column_array(table, "location").to_pylist(),
+        timestamps_ns=column_array(table, "timestamp_ns").to_numpy(),
+        ego2global=fixed_values(column_array(table, "ego2global"), (n, 4, 4)),
+        lidar2ego=fixed_values(column_array(table, "lidar2ego"), (n, 4, 4)),
+        camera_names=tuple(camera_names),
+        camera_paths=paths.reshape(n, -1).tolist(),
+        camera_stamps_ns=struct.field("timestamp_ns").to_numpy()[rows],
+        camera_intrinsics=fixed_values(struct.field("intrinsics"), (-1, 3, 3))[rows],
+        camera_cam2ego=fixed_values(struct.field("cam2ego"), (-1, 4, 4))[rows],
+        camera_ego2global=fixed_values(poses, (-1, 4, 4))[rows],
+        camera_tokens=tokens,
+        lidar_paths=column_array(table, "lidar_path").to_pylist(),
+        prev_ids=column_array(table, "prev_sample_id").to_pylist(),
+        next_ids=column_array(table, "next_sample_id").to_pylist(),
+        instance_start=list_offsets(classes),
+        instance_class=classes.flatten().to_numpy(zero_copy_only=False),
+        vertex_start=list_offsets(line_values),
+        vertices=fixed_values(line_values.flatten(), (-1, 3)),
+    )
