@@ -36,7 +36,8 @@ def _float32_array(draw: st.DrawFn, shape: tuple[int, ...]) -> np.ndarray:
 
 
 @st.composite
-def cameras(draw: st.DrawFn) -> CameraRecord:
+def cameras(draw: st.DrawFn, with_pose: bool = False, with_token: bool = False) -> CameraRecord:
+    pose = np.array(draw(st.lists(float64s, min_size=16, max_size=16))).reshape(4, 4)
     return CameraRecord(
         name=draw(texts),
         path=draw(texts),
@@ -45,6 +46,8 @@ def cameras(draw: st.DrawFn) -> CameraRecord:
         height=draw(st.integers(0, 2**31 - 1)),
         intrinsics=np.array(draw(st.lists(float64s, min_size=9, max_size=9))).reshape(3, 3),
         cam2ego=np.array(draw(st.lists(float64s, min_size=16, max_size=16))).reshape(4, 4),
+        ego2global=pose if with_pose else None,
+        token=draw(texts) if with_token else None,
     )
 
 
@@ -67,7 +70,7 @@ def map_samples(draw: st.DrawFn, sample_id: str) -> MapSample:
         timestamp_ns=draw(st.integers(-(2**63), 2**63 - 1)),
         ego2global=np.array(draw(st.lists(float64s, min_size=16, max_size=16))).reshape(4, 4),
         lidar2ego=np.array(draw(st.lists(float64s, min_size=16, max_size=16))).reshape(4, 4),
-        cameras=draw(st.lists(cameras(), max_size=2)),
+        cameras=draw(st.lists(cameras(draw(st.booleans()), draw(st.booleans())), max_size=2)),
         instance_class=np.array(draw(st.lists(st.integers(-128, 127), min_size=n, max_size=n)))
         .astype(np.int8)
         .reshape(n),
@@ -75,6 +78,9 @@ def map_samples(draw: st.DrawFn, sample_id: str) -> MapSample:
         instance_polyline=[_float32_array(draw, (k, 3)) for k in vertex_counts],
         instance_points=_float32_array(draw, (n, CONFIG.num_points, 3)),
         mask=mask,
+        lidar_path=draw(st.none() | texts),
+        prev_sample_id=draw(st.none() | texts),
+        next_sample_id=draw(st.none() | texts),
     )
 
 
@@ -92,6 +98,8 @@ def bits(array: np.ndarray) -> bytes:
 
 def assert_same_sample(a: MapSample, b: MapSample) -> None:
     for name in ("sample_id", "dataset", "split", "scene_id", "location", "timestamp_ns"):
+        assert getattr(a, name) == getattr(b, name), name
+    for name in ("lidar_path", "prev_sample_id", "next_sample_id"):  # format 2
         assert getattr(a, name) == getattr(b, name), name
     for name in ("ego2global", "lidar2ego", "instance_class", "instance_closed"):
         assert bits(getattr(a, name)) == bits(getattr(b, name)), name
@@ -111,6 +119,10 @@ def assert_same_sample(a: MapSample, b: MapSample) -> None:
         )
         assert bits(np.asarray(ca.intrinsics)) == bits(cb.intrinsics)
         assert bits(np.asarray(ca.cam2ego)) == bits(cb.cam2ego)
+        assert ca.token == cb.token
+        assert (ca.ego2global is None) == (cb.ego2global is None)
+        if ca.ego2global is not None:
+            assert bits(np.asarray(ca.ego2global)) == bits(cb.ego2global)
 
 
 @settings(max_examples=60, deadline=None)

@@ -18,7 +18,7 @@ import pickle
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -31,8 +31,23 @@ from mapdata.errors import InputError
 
 # The GT frame origin of the baseline's annotation per dataset.
 BASELINE_ORIGIN = {"nuscenes": "lidar", "av2": "ego"}
-# Protocol 4: readable by every Python the MapTR code base runs on (3.8+), fast for arrays.
+# Protocol 4: readable by every Python the MapTR code base runs on (3.8+).
 PICKLE_PROTOCOL = 4
+
+
+def _portable_array(array: np.ndarray) -> tuple[Any, ...]:
+    """Pickle an array as `numpy.ndarray(shape, dtype, bytearray)`: loadable by numpy 1.x (the
+    MapTR code base's), where numpy 2's own reduction names `numpy._core`, which numpy < 2
+    lacks; the loaded array is writeable (the baseline's dataset edits `can_bus` in place)."""
+    contiguous = np.ascontiguousarray(array)
+    return np.ndarray, (contiguous.shape, contiguous.dtype.str, bytearray(contiguous.tobytes()))
+
+
+def dump_portable(obj: Any, file: BinaryIO) -> None:
+    """pickle.dump with numpy arrays reduced by `_portable_array`."""
+    pickler = pickle.Pickler(file, protocol=PICKLE_PROTOCOL)
+    pickler.dispatch_table = {np.ndarray: _portable_array}
+    pickler.dump(obj)
 
 
 @dataclass(frozen=True)
@@ -131,7 +146,7 @@ def export_maptr(
     temporary = out.with_name(f".{out.name}.tmp-{os.getpid()}")
     try:
         with open(temporary, "wb") as f:
-            pickle.dump(infos, f, protocol=PICKLE_PROTOCOL)
+            dump_portable(infos, f)
         os.replace(temporary, out)
     finally:
         temporary.unlink(missing_ok=True)
