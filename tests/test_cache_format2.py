@@ -133,7 +133,8 @@ def test_format_1_cache_reads_with_none_and_resumes(tmp_path: Path) -> None:
     mixed = MapCache(out)
     assert len(mixed) == 8
     table = mixed.read_columns(["sample_id", "lidar_path"])
-    paths = dict(zip(*(table.column(n).to_pylist() for n in ("sample_id", "lidar_path"))))
+    ids, lidar_paths = (table.column(n).to_pylist() for n in ("sample_id", "lidar_path"))
+    paths = dict(zip(ids, lidar_paths, strict=True))
     assert [paths[s.sample_id] for s in samples] == [None] * 5 + [s.lidar_path for s in samples[5:]]
     assert mixed.get(samples[6].sample_id).cameras[0].token == "sd-6-0"
 
