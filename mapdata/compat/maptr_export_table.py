@@ -138,6 +138,10 @@ def read_export_table(
     table = table.take(pa.array(order, pa.int64()))
     ids = [ids[i] for i in order]
     n = len(ids)
+    cameras = column_array(table, "cameras")
+    counts = np.diff(list_offsets(cameras))
+    struct = cameras.flatten()
+    rows = _camera_order(struct.field("name").to_pylist(), counts, ids, camera_names, path)
     for name, what in (
         ("lidar_path", "the lidar file of each sample (cache format 2)"),
         ("prev_sample_id", "each sample's previous sample (cache format 2)"),
@@ -146,10 +150,6 @@ def read_export_table(
         bad = _first_null(column_array(table, name), ids)
         if bad is not None:
             raise _missing(path, bad, what)
-    cameras = column_array(table, "cameras")
-    counts = np.diff(list_offsets(cameras))
-    struct = cameras.flatten()
-    rows = _camera_order(struct.field("name").to_pylist(), counts, ids, camera_names, path)
     flat = rows.reshape(-1)
     paths = np.array(struct.field("path").to_pylist(), dtype=object)[flat]
     poses = _per_camera(
