@@ -75,7 +75,7 @@ def test_unwritable_output_exits_1(tmp_path: Path) -> None:
 
 
 def test_centerline_instances_go_under_their_class_name(tmp_path: Path) -> None:
-    table = read_export_table(MapCache(write_av2_cache(tmp_path)), AV2_CAMERAS, with_tokens=False)
+    table = read_export_table(MapCache(write_av2_cache(tmp_path)), AV2_CAMERAS, nuscenes=False)
     classes = table.instance_class.copy()
     classes[::3] = 3  # as a cache with the centerline class (id 3) holds them
     table = replace(table, instance_class=classes)

@@ -14,11 +14,10 @@ from __future__ import annotations
 
 import itertools
 import os
-import pickle
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
 
@@ -26,28 +25,12 @@ from mapdata.cache import MapCache
 from mapdata.compat.maptr import maptr_layout
 from mapdata.compat.maptr_export_av2 import AV2_CAMERAS, av2_samples
 from mapdata.compat.maptr_export_nuscenes import NUSCENES_CAMERAS, nuscenes_infos
+from mapdata.compat.maptr_export_pickle import dump_portable
 from mapdata.compat.maptr_export_table import ExportTable, read_export_table
 from mapdata.errors import InputError
 
 # The GT frame origin of the baseline's annotation per dataset.
 BASELINE_ORIGIN = {"nuscenes": "lidar", "av2": "ego"}
-# Protocol 4: readable by every Python the MapTR code base runs on (3.8+).
-PICKLE_PROTOCOL = 4
-
-
-def _portable_array(array: np.ndarray) -> tuple[Any, ...]:
-    """Pickle an array as `numpy.ndarray(shape, dtype, bytearray)`: loadable by numpy 1.x (the
-    MapTR code base's), where numpy 2's own reduction names `numpy._core`, which numpy < 2
-    lacks; the loaded array is writeable (the baseline's dataset edits `can_bus` in place)."""
-    contiguous = np.ascontiguousarray(array)
-    return np.ndarray, (contiguous.shape, contiguous.dtype.str, bytearray(contiguous.tobytes()))
-
-
-def dump_portable(obj: Any, file: BinaryIO) -> None:
-    """pickle.dump with numpy arrays reduced by `_portable_array`."""
-    pickler = pickle.Pickler(file, protocol=PICKLE_PROTOCOL)
-    pickler.dispatch_table = {np.ndarray: _portable_array}
-    pickler.dump(obj)
 
 
 @dataclass(frozen=True)
@@ -124,13 +107,13 @@ def build_maptr_infos(
                 "the manifest records no nuScenes version (source_options.version), which "
                 "the pickle's metadata needs; rebuild the cache with this mapdata",
             )
-        table = read_export_table(cache, NUSCENES_CAMERAS, with_tokens=True)
+        table = read_export_table(cache, NUSCENES_CAMERAS, nuscenes=True)
         annotations = maptr_annotations(table, cache.config.classes, dataset)
         return (
             nuscenes_infos(table, annotations, root, str(options["version"]), progress=progress),
             table,
         )
-    table = read_export_table(cache, AV2_CAMERAS, with_tokens=False)
+    table = read_export_table(cache, AV2_CAMERAS, nuscenes=False)
     annotations = maptr_annotations(table, cache.config.classes, dataset)
     return av2_samples(table, annotations, root, progress=progress), table
 

@@ -39,19 +39,22 @@ def av2_samples(
     *,
     progress: bool = False,
 ) -> dict[str, Any]:
-    """The pickle's object: every sample of `table` (its order) with its annotation."""
+    """The pickle's object: every sample of `table` (in `table.order`) with its annotation
+    (`annotations[row]`)."""
     num_cameras = len(table.camera_names)
     extrinsics = rigid_inverse(table.camera_cam2ego)
     cam_rotation = table.camera_ego2global[..., :3, :3].copy()
     cam_translation = table.camera_ego2global[..., :3, 3].copy()
     rotation = table.ego2global[:, :3, :3].copy()
     translation = table.ego2global[:, :3, 3].copy()
+    prefix = os.path.join(root, "")  # os.path.join(root, path) for the relative paths
     samples = []
-    for b in tqdm(range(len(table)), desc="export_maptr", disable=not progress, unit="sample"):
+    rows = tqdm(table.order, desc="export_maptr", disable=not progress, unit="sample")
+    for position, b in enumerate(rows):
         paths = table.camera_paths[b]
         cams = {
             table.camera_names[c]: {
-                "img_fpath": os.path.join(root, paths[c]),
+                "img_fpath": prefix + paths[c],
                 "intrinsics": table.camera_intrinsics[b, c],
                 "extrinsics": extrinsics[b, c],
                 "e2g_translation": cam_translation[b, c],
@@ -66,12 +69,12 @@ def av2_samples(
                 "e2g_translation": translation[b],
                 "e2g_rotation": rotation[b],
                 "cams": cams,
-                "lidar_path": os.path.join(root, table.lidar_paths[b]),
+                "lidar_path": prefix + table.lidar_paths[b],
                 "timestamp": timestamp,
                 "log_id": log_id,
                 "token": f"{log_id}_{timestamp}",
                 "annotation": annotations[b],
-                "sample_idx": b,
+                "sample_idx": position,
             }
         )
     return {"samples": samples}

@@ -34,7 +34,7 @@ CAN_BUS_SIZE = 18
 
 
 def _frame_indices(scene_ids: list[str]) -> list[int]:
-    """Position of each sample in its scene (rows sorted by scene, then time)."""
+    """Position of each sample in its scene (samples grouped by scene, in time order)."""
     indices, previous, count = [], None, 0
     for scene in scene_ids:
         count = count + 1 if scene == previous else 0
@@ -51,11 +51,16 @@ def nuscenes_infos(
     *,
     progress: bool = False,
 ) -> dict[str, Any]:
-    """The pickle's object: every sample of `table` (its order) with its annotation."""
-    if table.camera_tokens is None:
-        raise ValueError("a nuScenes export needs the cameras' sample_data tokens")
+    """The pickle's object: every sample of `table` (in `table.order`) with its annotation
+    (`annotations[row]`)."""
+    tokens, lidar2ego, locations = table.camera_tokens, table.lidar2ego, table.locations
+    prev_ids, next_ids = table.prev_ids, table.next_ids
+    if tokens is None or lidar2ego is None or locations is None:
+        raise ValueError("a nuScenes export needs a table read with nuscenes=True")
+    if prev_ids is None or next_ids is None:
+        raise ValueError("a nuScenes export needs a table read with nuscenes=True")
     num_cameras = len(table.camera_names)
-    lidar_from_global = rigid_inverse(table.ego2global @ table.lidar2ego)
+    lidar_from_global = rigid_inverse(table.ego2global @ lidar2ego)
     lidar_from_camera = lidar_from_global[:, None] @ table.camera_ego2global @ table.camera_cam2ego
     sensor2lidar_rotation = lidar_from_camera[..., :3, :3].copy()
     sensor2lidar_translation = lidar_from_camera[..., :3, 3].copy()
@@ -64,22 +69,24 @@ def nuscenes_infos(
     cam_e2g_t = table.camera_ego2global[..., :3, 3].tolist()
     cam_e2g_q = quaternions_wxyz(table.camera_ego2global).tolist()
     cam_stamps = (table.camera_stamps_ns // 1000).tolist()
-    l2e_t = table.lidar2ego[:, :3, 3].tolist()
-    l2e_q = quaternions_wxyz(table.lidar2ego).tolist()
+    l2e_t = lidar2ego[:, :3, 3].tolist()
+    l2e_q = quaternions_wxyz(lidar2ego).tolist()
     e2g_t = table.ego2global[:, :3, 3].tolist()
     e2g_q = quaternions_wxyz(table.ego2global).tolist()
     stamps = (table.timestamps_ns // 1000).tolist()
-    frame_idx = _frame_indices(table.scene_ids)
+    frame_idx = _frame_indices([table.scene_ids[b] for b in table.order])
+    prefix = os.path.join(root, "")  # os.path.join(root, path) for the relative paths
     infos = []
-    for b in tqdm(range(len(table)), desc="export_maptr", disable=not progress, unit="sample"):
+    rows = tqdm(table.order, desc="export_maptr", disable=not progress, unit="sample")
+    for position, b in enumerate(rows):
         cams = {}
-        paths, tokens = table.camera_paths[b], table.camera_tokens[b]
+        paths, sample_tokens = table.camera_paths[b], tokens[b]
         for c in range(num_cameras):
             name = table.camera_names[c]
             cams[name] = {
-                "data_path": os.path.join(root, paths[c]),
+                "data_path": prefix + paths[c],
                 "type": name,
-                "sample_data_token": tokens[c],
+                "sample_data_token": sample_tokens[c],
                 "sensor2ego_translation": s2e_t[b][c],
                 "sensor2ego_rotation": s2e_q[b][c],
                 "ego2global_translation": cam_e2g_t[b][c],
@@ -91,15 +98,15 @@ def nuscenes_infos(
             }
         infos.append(
             {
-                "lidar_path": os.path.join(root, table.lidar_paths[b]),
+                "lidar_path": prefix + table.lidar_paths[b],
                 "token": table.sample_ids[b],
-                "prev": table.prev_ids[b],
-                "next": table.next_ids[b],
+                "prev": prev_ids[b],
+                "next": next_ids[b],
                 "can_bus": np.zeros(CAN_BUS_SIZE),
-                "frame_idx": frame_idx[b],
+                "frame_idx": frame_idx[position],
                 "sweeps": [],
                 "cams": cams,
-                "map_location": table.locations[b],
+                "map_location": locations[b],
                 "scene_token": table.scene_ids[b],
                 "lidar2ego_translation": l2e_t[b],
                 "lidar2ego_rotation": l2e_q[b],
