@@ -132,6 +132,7 @@ def test_format_1_cache_reads_with_none_and_resumes(tmp_path: Path) -> None:
     _write(out, samples)
     mixed = MapCache(out)
     assert len(mixed) == 8
+    assert mixed.manifest["format_version"] == 1  # the oldest shard's format
     table = mixed.read_columns(["sample_id", "lidar_path"])
     ids, lidar_paths = (table.column(n).to_pylist() for n in ("sample_id", "lidar_path"))
     paths = dict(zip(ids, lidar_paths, strict=True))

@@ -12,9 +12,12 @@ within a class. The cache's GT frame must be the baseline's (nuScenes `--origin 
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import itertools
 import os
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -118,21 +121,35 @@ def build_maptr_infos(
     return av2_samples(table, annotations, root, progress=progress), table
 
 
+@contextlib.contextmanager
+def _without_gc() -> Iterator[None]:
+    """The cyclic garbage collector paused: building ~100 objects per sample (no cycles)
+    otherwise triggers full collections that rescan them all, up to a third of the time."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def export_maptr(
     cache_dir: str | Path, root: str, out: str | Path, *, progress: bool = False
 ) -> ExportSummary:
     """Write the info pickle of `cache_dir` to `out` (atomically: a temporary file renamed)."""
     started = time.perf_counter()
     cache = MapCache(cache_dir)
-    infos, table = build_maptr_infos(cache, root, progress=progress)
     out = Path(out)
     temporary = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-    try:
-        with open(temporary, "wb") as f:
-            dump_portable(infos, f)
-        os.replace(temporary, out)
-    finally:
-        temporary.unlink(missing_ok=True)
+    with _without_gc():
+        infos, table = build_maptr_infos(cache, root, progress=progress)
+        try:
+            with open(temporary, "wb") as f:
+                dump_portable(infos, f)
+            os.replace(temporary, out)
+        finally:
+            temporary.unlink(missing_ok=True)
     manifest = cache.manifest
     return ExportSummary(
         out=out,
