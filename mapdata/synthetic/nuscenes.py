@@ -215,6 +215,7 @@ def write_nuscenes(
     mask_resolution: float | None = 0.1,
     placeholder_files: bool = True,
     invalid_polygons: bool = False,
+    lane_connectors: bool = False,
 ) -> SyntheticNuScenes:
     """Write a synthetic nuScenes dataset under `root`.
 
@@ -222,6 +223,9 @@ def write_nuscenes(
     95 m apart (scale 9: ~3 km square, > 5,000 line and > 3,000 polygon records).
     `mask_resolution` None writes 1 x 1 placeholder PNGs (city-sized priors are large).
     `invalid_polygons` adds one self-intersecting ped crossing and one zero-area lane per map.
+    `lane_connectors` gives the lanes arcline paths along their centrelines and adds lane
+    connectors with connectivity (the centerline class's input), drawn from a separate token
+    stream: every other record, and so the three-class GT, stays the same.
     """
     root = Path(root)
     tokens = TokenSource(np.random.default_rng([seed, 1]))
@@ -264,7 +268,10 @@ def write_nuscenes(
         networks[location] = net
         drivable = _drivable(net)
         extra = _invalid_polygons(net) if invalid_polygons else None
-        document = build_map_json(net, tokens, drivable, extra)
+        connector_tokens = TokenSource(np.random.default_rng([seed, 4, index]))
+        document = build_map_json(
+            net, tokens, drivable, extra, connector_tokens if lane_connectors else None
+        )
         map_records[location] = {
             name: len(value) for name, value in document.items() if isinstance(value, list | dict)
         }

@@ -1,8 +1,9 @@
 """Map-expansion JSON (version 1.3 schema) of a synthetic road network, as the devkit reads it.
 
 Every table `NuScenesMap` loads is written; layers the GT does not use (walkway, stop_line,
-carpark_area, traffic_light, road_block, lane_connector) are present and empty. Record order is
-the network's order, so tests can reason about "file order".
+carpark_area, traffic_light, road_block) are present and empty, and so is lane_connector unless
+lane connectors are asked for (`nuscenes_lanes`). Record order is the network's order, so tests
+can reason about "file order".
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from mapdata.synthetic.nuscenes_lanes import arcline_along, connectivity, lane_connectors
 from mapdata.synthetic.nuscenes_roads import RoadNetwork
 
 MAP_VERSION = "1.3"
@@ -106,12 +108,15 @@ def build_map_json(
     tokens: TokenSource,
     drivable: list[tuple[np.ndarray, list[np.ndarray]]],
     extra_polygons: dict[str, list[np.ndarray]] | None = None,
+    connector_tokens: TokenSource | None = None,
 ) -> dict[str, Any]:
     """The map-expansion document: tables of records in the devkit's v1.3 schema.
 
     `drivable` holds the drivable-area polygons (exterior, holes); `extra_polygons` appends
     raw exteriors to a layer ("ped_crossing", "lane", "road_segment"), e.g. invalid shapes for
-    bad-input tests.
+    bad-input tests. With `connector_tokens`, lanes' arcline paths follow their centrelines and
+    lane connectors (tokens, nodes and polygons from that source, appended after every other
+    record) link them at the junctions; all other records stay as without.
     """
     builder = _MapBuilder(tokens)
     layers = builder.layers
@@ -149,9 +154,11 @@ def build_map_json(
             }
         )
     arclines: dict[str, list[dict[str, Any]]] = {}
-    connectivity: dict[str, dict[str, list[str]]] = {}
+    links: dict[str, dict[str, list[str]]] = {}
+    lane_tokens: list[str] = []
     for exterior, centerline in zip(net.lanes, net.lane_centerlines, strict=True):
         token = tokens()
+        lane_tokens.append(token)
         from_edge, _ = builder.line(exterior[[0, -1]])
         to_edge, _ = builder.line(exterior[[len(exterior) // 2 - 1, len(exterior) // 2]])
         layers["lane"].append(
@@ -165,8 +172,8 @@ def build_map_json(
                 "right_lane_divider_segments": [],
             }
         )
-        arclines[token] = _arcline(centerline)
-        connectivity[token] = {"incoming": [], "outgoing": []}
+        arclines[token] = arcline_along(centerline) if connector_tokens else _arcline(centerline)
+        links[token] = {"incoming": [], "outgoing": []}
     for exterior in net.ped_crossings:
         layers["ped_crossing"].append(
             {
@@ -191,10 +198,20 @@ def build_map_json(
             else:
                 record["road_segment_token"] = None
             layers[layer].append(record)
+    if connector_tokens is not None:
+        builder.tokens = connector_tokens
+        connectors = lane_connectors(net)
+        tokens_of_connectors = connector_tokens.many(len(connectors))
+        for connector, token in zip(connectors, tokens_of_connectors, strict=True):
+            layers["lane_connector"].append(
+                {"token": token, "polygon_token": builder.polygon(connector.polygon)}
+            )
+            arclines[token] = arcline_along(connector.curve)
+        links = connectivity(lane_tokens, connectors, tokens_of_connectors)
     return {
         "version": MAP_VERSION,
         "canvas_edge": [float(net.extent[0]), float(net.extent[1])],
         **layers,
         "arcline_path_3": arclines,
-        "connectivity": connectivity,
+        "connectivity": links,
     }

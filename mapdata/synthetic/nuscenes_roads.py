@@ -44,6 +44,10 @@ class RoadNetwork:
     lanes: list[np.ndarray] = field(default_factory=list)
     lane_road: list[int] = field(default_factory=list)  # index into roads
     lane_centerlines: list[np.ndarray] = field(default_factory=list)
+    # Per lane: the junctions its centerline leaves and enters, and its rank (0 = innermost).
+    lane_from_node: list[int] = field(default_factory=list)
+    lane_to_node: list[int] = field(default_factory=list)
+    lane_rank: list[int] = field(default_factory=list)
     ped_crossings: list[np.ndarray] = field(default_factory=list)
     road_dividers: list[np.ndarray] = field(default_factory=list)
     lane_dividers: list[np.ndarray] = field(default_factory=list)
@@ -163,7 +167,11 @@ def _add_road(
         net.lane_road.append(index)
         center = points + (offsets[k] + offsets[k + 1]) / 2 * normal
         # Lanes right of the centerline run a -> b, lanes left of it b -> a.
-        net.lane_centerlines.append(center if offsets[k] < 0 else center[::-1])
+        forward = offsets[k] < 0
+        net.lane_centerlines.append(center if forward else center[::-1])
+        net.lane_from_node.append(road.node_a if forward else road.node_b)
+        net.lane_to_node.append(road.node_b if forward else road.node_a)
+        net.lane_rank.append(n - 1 - k if forward else k - n)
     net.road_dividers.append(points.copy())
     for k in range(1, n):
         net.lane_dividers.append(points + LANE_WIDTH * k * normal)
