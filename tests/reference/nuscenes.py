@@ -6,20 +6,24 @@ validity, clip it to the rotated patch, move it with shapely.affinity, then unio
 It shares no code with mapdata's core on purpose; the indexed converter is tested against it.
 
 The one deviation from the baseline: records with too few nodes for a shape (a line under 2
-nodes, a polygon under 3) are skipped like invalid polygons instead of crashing shapely.
+nodes, a polygon under 3) are skipped like invalid polygons instead of crashing shapely; for the
+centerlines (rule 4, networkx as the baseline), links naming a token without a connectivity
+record are ignored instead of crashing the devkit.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 
+import networkx as nx
 import numpy as np
 from nuscenes.map_expansion.map_api import NuScenesMap
 from shapely import affinity, ops
 from shapely.geometry import LinearRing, LineString, MultiLineString, Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-DIVIDER, PED_CROSSING, BOUNDARY = 0, 1, 2
+DIVIDER, PED_CROSSING, BOUNDARY, CENTERLINE = 0, 1, 2, 3
 ROI_MARGIN = 0.2
 
 
@@ -166,4 +170,73 @@ def reference_instances(
         union = ops.unary_union([ops.unary_union(roads), ops.unary_union(lanes)])
         shrunk = box(x_min + ROI_MARGIN, y_min + ROI_MARGIN, x_max - ROI_MARGIN, y_max - ROI_MARGIN)
         result[BOUNDARY] = _outline(union, shrunk)
+    return result
+
+
+def _centerline_records(nmap: NuScenesMap, frame: ReferenceFrame) -> dict[str, dict]:
+    """Rule 4's kept records, in order: clipped local centerline and links per token."""
+    kept: dict[str, dict] = {}
+    for layer in ("lane_connector", "lane"):
+        for record in getattr(nmap, layer):
+            if record["polygon_token"] is None:
+                continue
+            polygon = _extract_polygon(nmap, record)
+            if polygon is None or not polygon.is_valid:
+                continue
+            if polygon.intersection(frame.patch).is_empty:
+                continue
+            poses = nmap.discretize_lanes([record["token"]], 0.5)[record["token"]]
+            if not poses:
+                continue
+            line = LineString(np.array(poses)[:, :2].round(3))
+            clipped = line.intersection(frame.patch)
+            if clipped.is_empty:
+                continue
+            parts = _lines_of(frame.to_local(clipped))
+            if not parts:
+                continue
+            known = record["token"] in nmap.connectivity
+            kept[record["token"]] = {
+                "parts": parts,
+                "incoming": nmap.get_incoming_lane_ids(record["token"]) if known else [],
+                "outgoing": nmap.get_outgoing_lane_ids(record["token"]) if known else [],
+            }
+    return kept
+
+
+def reference_centerlines(
+    nmap: NuScenesMap,
+    ego2global: np.ndarray,
+    lidar2ego: np.ndarray,
+    roi: tuple[float, float, float, float] = (-30.0, -15.0, 30.0, 15.0),
+    origin: str = "lidar",
+) -> list[np.ndarray]:
+    """Rule 4's centerlines [K, 2] in the GT frame, in order (networkx, as the baseline)."""
+    frame = ReferenceFrame(ego2global, lidar2ego, roi, origin)
+    kept = _centerline_records(nmap, frame)
+    graph = nx.DiGraph()
+
+    def nodes(part: LineString) -> list[tuple[float, float]]:
+        return [tuple(row) for row in np.asarray(part.coords)[:, :2].round(3).tolist()]
+
+    for value in kept.values():
+        for part in value["parts"]:
+            points = nodes(part)
+            for tail, head in itertools.pairwise(points):
+                graph.add_edge(tail, head)
+        start = nodes(value["parts"][0])[0]
+        end = nodes(value["parts"][-1])[-1]
+        for pred in value["incoming"]:
+            if pred in kept:
+                graph.add_edge(nodes(kept[pred]["parts"][-1])[-1], start)
+        for succ in value["outgoing"]:
+            if succ in kept:
+                graph.add_edge(end, nodes(kept[succ]["parts"][0])[0])
+    roots = [node for node, degree in graph.in_degree() if degree == 0]
+    leaves = [node for node, degree in graph.out_degree() if degree == 0]
+    result: list[np.ndarray] = []
+    for root in roots:
+        for path in nx.all_simple_paths(graph, root, leaves):
+            line = LineString(path).simplify(0.2, preserve_topology=True)
+            result.extend(np.asarray(part.coords)[:, :2] for part in _lines_of(line))
     return result

@@ -4,7 +4,8 @@ Each map's divider lines and ped-crossing, road-segment and lane polygons are ex
 (in map-file record order) and validated once. Dividers, crossings and the chunked map-wide
 outline of union(road segments, lanes) share one shapely STRtree. Per sample only what truly
 intersects the patch is taken, re-sorted into order, moved, clipped, unioned (crossings) and
-outlined with vectorized shapely 2 calls (GT_SPEC "nuScenes rules").
+outlined with vectorized shapely 2 calls (GT_SPEC "nuScenes rules"). The optional centerline
+class has its own per-map index (`centerline_index`), built only when asked for.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 import shapely
 from nuscenes.map_expansion.map_api import NuScenesMap
 
+from mapdata.converters.nuscenes.centerline_index import CenterlineIndex
 from mapdata.errors import InputError
 from mapdata.geometry import Frame, line_parts, polygon_outlines, roi_box
 from mapdata.geometry_batch import POLYGON, ROI_MARGIN, Roi
@@ -29,7 +31,7 @@ CHUNK_SEGMENTS = 48  # segments per indexed piece of the map-wide boundary outli
 SLIVER_AREA = 1e-6  # m²: a union ring enclosing less is a numerical sliver
 
 
-class _Nodes:
+class NodeTable:
     """Node coordinates of a map and the lookup from node token to row."""
 
     def __init__(self, nmap: NuScenesMap) -> None:
@@ -50,7 +52,7 @@ class _Nodes:
 
 
 def _polygons(
-    nmap: NuScenesMap, layer: str, nodes: _Nodes, skipped: Counter[str]
+    nmap: NuScenesMap, layer: str, nodes: NodeTable, skipped: Counter[str]
 ) -> list[shapely.Polygon]:
     """Valid polygons of a layer's records, in file order; others are counted in `skipped`.
 
@@ -84,7 +86,7 @@ def _polygons(
     return list(built[valid])
 
 
-def _dividers(nmap: NuScenesMap, nodes: _Nodes, skipped: Counter[str]) -> list[shapely.Geometry]:
+def _dividers(nmap: NuScenesMap, nodes: NodeTable, skipped: Counter[str]) -> list[shapely.Geometry]:
     rows: list[list[int]] = []
     for layer in DIVIDER_LAYERS:
         for record in getattr(nmap, layer):
@@ -152,8 +154,9 @@ class MapIndex:
     sorted STRtree hits come in the rules' order.
     """
 
-    def __init__(self, nmap: NuScenesMap) -> None:
-        nodes = _Nodes(nmap)
+    def __init__(self, nmap: NuScenesMap, centerlines: bool = False) -> None:
+        nodes = NodeTable(nmap)
+        self.centerlines = CenterlineIndex(nmap) if centerlines else None
         self.skipped: Counter[str] = Counter()
         dividers = _dividers(nmap, nodes, self.skipped)
         crossings = _polygons(nmap, "ped_crossing", nodes, self.skipped)
@@ -173,15 +176,24 @@ class MapIndex:
         for reason, count in sorted(self.skipped.items()):
             LOGGER.warning("map %s: skipped %d records: %s", nmap.map_name, count, reason)
 
-    def instances_many(self, frames: Sequence[Frame], roi: Roi) -> list[list[MapInstance]]:
+    def instances_many(
+        self, frames: Sequence[Frame], roi: Roi, frame_names: Sequence[str] | None = None
+    ) -> list[list[MapInstance]]:
         """GT instances of many samples (a scene), with one patch query and one clip per kind.
 
         Records truly intersecting each patch, in order, are moved into that sample's frame and
         clipped to the ROI rectangle (an axis-aligned rectangle clip, GEOS's fast path: the
-        same set as intersecting with the rotated patch in global coordinates).
+        same set as intersecting with the rotated patch in global coordinates). With
+        `frame_names` (the frames' sample ids, named in errors) the centerlines follow the
+        other classes; the index must then have been built with `centerlines=True`.
         """
         if not frames:
             return []
+        lanes: list[list[np.ndarray]] = [[] for _ in frames]
+        if frame_names is not None:
+            if self.centerlines is None:
+                raise ValueError("this MapIndex was built without centerlines")
+            lanes = self.centerlines.centerlines_many(frames, roi, frame_names)
         patches = np.asarray([frame.patch(roi) for frame in frames], dtype=object)
         frame_of_hit, hits = self.tree.query(patches, predicate="intersects")
         order = np.lexsort((hits, frame_of_hit))
@@ -215,6 +227,7 @@ class MapIndex:
                 self.ring[hits[bounds[i] : bounds[i + 1]]],
                 roi,
             )
+            + [_instance(MapClass.CENTERLINE, coords) for coords in lanes[i]]
             for i in range(len(frames))
         ]
 

@@ -52,9 +52,10 @@ def _load_map(root: str, location: str) -> NuScenesMap:
         ) from error
 
 
-def load_map_index(root: str, location: str) -> MapIndex:
-    """The process's index of one map, built on first use only."""
+def load_map_index(root: str, location: str, centerlines: bool = False) -> MapIndex:
+    """The process's index of one map, built on first use only (again, once, if centerlines
+    are asked for and the first build had none)."""
     key = (str(root), location)
-    if key not in _MAP_INDEXES:
-        _MAP_INDEXES[key] = MapIndex(_load_map(root, location))
+    if key not in _MAP_INDEXES or (centerlines and _MAP_INDEXES[key].centerlines is None):
+        _MAP_INDEXES[key] = MapIndex(_load_map(root, location), centerlines)
     return _MAP_INDEXES[key]

@@ -36,14 +36,21 @@ class SceneReader:
     """Turns the samples of one scene into MapSamples (or discards), in time order."""
 
     def __init__(
-        self, nusc: NuScenes, root: str, version: str, split: str, scene_id: str, location: str
+        self,
+        nusc: NuScenes,
+        root: str,
+        version: str,
+        split: str,
+        scene_id: str,
+        location: str,
+        centerlines: bool = False,
     ) -> None:
         self.nusc = nusc
         self.split = split
         self.scene_id = scene_id
         self.table_root = Path(root) / version
         self.location = location
-        self.index = load_map_index(root, location)
+        self.index = load_map_index(root, location, centerlines)
         self._calibrations: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._poses_path = self.table_root / "ego_pose.json"
 
@@ -95,9 +102,9 @@ class SceneReader:
         poses = [self._poses(token) for token in tokens]
         posed = [(t, p) for t, p in zip(tokens, poses, strict=True) if not isinstance(p, Discard)]
         frames = [Frame.from_pose(g_e, config.origin, e_l) for _, (g_e, e_l) in posed]
-        found = dict(
-            zip([t for t, _ in posed], self.index.instances_many(frames, config.roi), strict=True)
-        )
+        ids = [t for t, _ in posed]
+        names = ids if config.has_centerline else None
+        found = dict(zip(ids, self.index.instances_many(frames, config.roi, names), strict=True))
         results: list[MapSample | Discard] = []
         for token, pose in zip(tokens, poses, strict=True):
             if isinstance(pose, Discard):
@@ -161,7 +168,7 @@ def convert_scene(
         )
         if not tokens:
             return []
-        reader = SceneReader(nusc, root, version, split, scene_id, location)
+        reader = SceneReader(nusc, root, version, split, scene_id, location, config.has_centerline)
         return reader.convert(tokens, config)
     except KeyError as error:
         raise InputError(

@@ -1,0 +1,191 @@
+"""Chaining of one frame's clipped lane centerlines into root-to-leaf paths (GT_SPEC nuScenes 4).
+
+The rule's graph has a node per vertex rounded to 1 mm (GT frame), an edge along each
+consecutive vertex pair of every clipped part, and an edge from the end of each kept incoming
+record to this record's start and from this end to each kept outgoing record's start; nodes are
+numbered in the order those edges are added. Its paths are computed exactly, but fast:
+
+* node numbering and edge de-duplication are numpy sorts over all vertices at once;
+* runs of pass-through nodes (in- and out-degree 1, no self-loop) become one chain node each,
+  so the shared `LaneGraph` walks only the junction structure. A chain can only be entered from
+  the node before it, so a path is simple in the contracted graph exactly when it is simple in
+  the full one, and roots, leaves and successor order are unchanged: the walk yields the same
+  paths in the same order as on the full graph.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mapdata.converters.lane_graph import MAX_PATHS, LaneGraph
+
+GRID = 3  # decimals: vertices rounded to 1 mm
+
+
+@dataclass(frozen=True)
+class FrameLanes:
+    """One frame's kept centerline records, in rule order, as their clipped parts' vertices.
+
+    `coords` [V, 2] holds all vertices (GT frame) record by record, part by part; `part_of`
+    [V] the part of each vertex; `record_of_part` [P] the position of each part's record;
+    `links` the (tail record, head record) positions of every kept incoming/outgoing link,
+    in insertion order: per record, its incoming links, then its outgoing links.
+    `link_owner` [L] the record whose turn adds each link, `link_kind` 1 incoming, 2 outgoing.
+    """
+
+    coords: np.ndarray
+    part_of: np.ndarray
+    record_of_part: np.ndarray
+    links: np.ndarray  # [L, 2] int
+    link_owner: np.ndarray  # [L] int
+    link_kind: np.ndarray  # [L] int
+
+
+def _edges(lanes: FrameLanes) -> tuple[np.ndarray, np.ndarray]:
+    """Tail and head vertex of every edge, in the order the rule adds them (repeats kept)."""
+    part_of = lanes.part_of
+    inner = np.flatnonzero(part_of[1:] == part_of[:-1])
+    record_of_vertex = lanes.record_of_part[part_of]
+    first_part = np.searchsorted(lanes.record_of_part, np.arange(lanes.record_of_part[-1] + 2))
+    vertex_of_part = np.searchsorted(part_of, np.arange(len(lanes.record_of_part) + 1))
+    start = vertex_of_part[first_part[:-1]]  # first vertex of each record's first part
+    end = vertex_of_part[first_part[1:]] - 1  # last vertex of its last part
+    tails = np.concatenate([inner, end[lanes.links[:, 0]]]).astype(np.int64)
+    heads = np.concatenate([inner + 1, start[lanes.links[:, 1]]]).astype(np.int64)
+    owner = np.concatenate([record_of_vertex[inner], lanes.link_owner])
+    kind = np.concatenate([np.zeros(len(inner), np.int64), lanes.link_kind])
+    sequence = np.arange(len(tails))
+    order = np.lexsort((sequence, kind, owner))
+    return tails[order], heads[order]
+
+
+def _node_ids(rounded: np.ndarray, visits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Node of every vertex (numbered by first visit) and the first vertex of each node."""
+    by_key = np.lexsort((rounded[:, 1], rounded[:, 0]))
+    keys = rounded[by_key]
+    new_key = np.r_[True, (keys[1:] != keys[:-1]).any(axis=1)]
+    group = np.empty(len(rounded), np.int64)
+    group[by_key] = np.cumsum(new_key) - 1
+    first_visit = np.full(int(group.max()) + 1, len(visits), np.int64)
+    np.minimum.at(first_visit, group[visits], np.arange(len(visits)))
+    visited = first_visit < len(visits)
+    rank = np.full(len(first_visit), -1, np.int64)
+    order = np.argsort(first_visit[visited], kind="stable")
+    rank[np.flatnonzero(visited)[order]] = np.arange(len(order))
+    node_vertex = visits[np.sort(first_visit[visited])]
+    return rank[group], node_vertex
+
+
+def _chains(
+    passing: np.ndarray, successor: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Chain structure of the pass-through nodes.
+
+    Returns, per node, the first non-pass node reached by following successors from it
+    (`exit`), and the pass-through nodes sorted chain by chain from head to last (`members`)
+    with, per node, where its own chain's run ends in `members` (`run_end`, for heads).
+    """
+    count = len(passing)
+    nodes = np.arange(count)
+    step = np.where(passing, successor, nodes)
+    last = np.where(passing & passing[step], step, nodes)  # last pass node of the chain
+    distance = np.where(passing & passing[step], 1, 0)
+    for _ in range(max(1, int(np.ceil(np.log2(count + 1))) + 1)):
+        distance = distance + distance[last] * (last != nodes)
+        last = last[last]
+    exit_node = np.where(passing, successor[last], nodes)
+    members = np.flatnonzero(passing)
+    members = members[np.lexsort((-distance[members], last[members]))]
+    run_end = np.zeros(count, np.int64)
+    if len(members):
+        chain_last = last[members]
+        ends = np.r_[np.flatnonzero(chain_last[1:] != chain_last[:-1]) + 1, len(members)]
+        run_end[members] = np.repeat(ends, np.diff(np.r_[0, ends]))
+    return exit_node, members, run_end
+
+
+def centerline_paths(lanes: FrameLanes, max_paths: int = MAX_PATHS) -> list[np.ndarray]:
+    """Every root-to-leaf simple path of the frame's graph, as [K, 2] vertices (1 mm grid)."""
+    if not len(lanes.coords):
+        return []
+    rounded = np.round(lanes.coords, GRID) + 0.0  # + 0.0: one key for -0.0 and 0.0
+    tails, heads = _edges(lanes)
+    visits = np.stack([tails, heads], axis=1).ravel()
+    node_of_vertex, node_vertex = _node_ids(rounded, visits)
+    node_xy = rounded[node_vertex]
+    count = len(node_vertex)
+    u, v = node_of_vertex[tails], node_of_vertex[heads]
+    _, first = np.unique(u * count + v, return_index=True)
+    first.sort()
+    u, v = u[first], v[first]
+    out_degree = np.bincount(u, minlength=count)
+    in_degree = np.bincount(v, minlength=count)
+    successor = np.arange(count)
+    successor[u] = v  # the only successor where out-degree is 1
+    self_loop = np.zeros(count, bool)
+    self_loop[u[u == v]] = True
+    passing = (in_degree == 1) & (out_degree == 1) & ~self_loop
+    exit_node, members, run_end = _chains(passing, successor)
+    position = np.empty(count, np.int64)
+    position[members] = np.arange(len(members))
+
+    graph = LaneGraph()
+    by_tail = np.argsort(u, kind="stable")
+    for tail, head in zip(u[by_tail].tolist(), v[by_tail].tolist(), strict=True):
+        if passing[tail]:
+            continue
+        if passing[head]:
+            graph.add_edge(tail, ~head)
+            graph.add_edge(~head, int(exit_node[head]))
+        else:
+            graph.add_edge(tail, head)
+    keys = graph.nodes
+    result: list[np.ndarray] = []
+    for path in graph.simple_paths_root_to_leaf(max_paths):
+        pieces: list[np.ndarray] = []
+        for index in path:
+            key = int(keys[index])  # type: ignore[call-overload]
+            if key >= 0:
+                pieces.append(np.array([key]))
+            else:
+                head = ~key
+                pieces.append(members[position[head] : run_end[head]])
+        result.append(node_xy[np.concatenate(pieces)])
+    return result
+
+
+def frame_lanes(
+    coords: np.ndarray,
+    part_of: np.ndarray,
+    record_of_part: np.ndarray,
+    incoming: Sequence[Sequence[int]],
+    outgoing: Sequence[Sequence[int]],
+) -> FrameLanes:
+    """A frame's chaining input from its parts' vertices and its records' links (positions
+    among the kept records; links to records not kept must already be dropped)."""
+    tails: list[int] = []
+    heads: list[int] = []
+    owners: list[int] = []
+    kinds: list[int] = []
+    for record, (preds, succs) in enumerate(zip(incoming, outgoing, strict=True)):
+        for pred in preds:
+            tails.append(pred)
+            heads.append(record)
+            owners.append(record)
+            kinds.append(1)
+        for succ in succs:
+            tails.append(record)
+            heads.append(succ)
+            owners.append(record)
+            kinds.append(2)
+    return FrameLanes(
+        coords=np.asarray(coords, np.float64),
+        part_of=np.asarray(part_of, np.int64),
+        record_of_part=np.asarray(record_of_part, np.int64),
+        links=np.array([tails, heads], np.int64).T.reshape(-1, 2),
+        link_owner=np.array(owners, np.int64),
+        link_kind=np.array(kinds, np.int64),
+    )

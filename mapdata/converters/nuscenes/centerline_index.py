@@ -1,0 +1,195 @@
+"""Per-map index of the lane centerlines, and the centerline rule applied to a scene's frames.
+
+GT_SPEC "nuScenes rules" 4. Once per map: the `lane_connector` then `lane` records in file order,
+their polygons (validated once, indexed in an STRtree), every lane's devkit discretization
+(`discretize_lanes`, 0.5 m, 2D, rounded to 1 mm in global coordinates) and its incoming and
+outgoing records (`get_incoming_lane_ids` / `get_outgoing_lane_ids`). Per scene: one patch
+query, one move and one rectangle clip per frame over the hit lines, the chaining of
+`centerline_chain` per frame, and one batched simplification (0.2 m, topology preserving).
+
+Bad records are skipped and counted with their tokens named (one warning per map): a null or
+degenerate or invalid polygon, no arcline path, no connectivity record, and links naming a
+token that is no lane or lane connector of the map (the link is dropped, the record kept).
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from collections.abc import Sequence
+
+import numpy as np
+import shapely
+from nuscenes.map_expansion.map_api import NuScenesMap
+
+from mapdata.converters.lane_graph import PathLimitError
+from mapdata.converters.nuscenes.centerline_chain import centerline_paths, frame_lanes
+from mapdata.errors import InputError
+from mapdata.geometry import Frame
+from mapdata.geometry_batch import Roi, groups, line_parts
+
+LOGGER = logging.getLogger(__name__)
+CENTERLINE_LAYERS = ("lane_connector", "lane")
+RESOLUTION = 0.5  # m, the devkit's discretization step
+SIMPLIFY_TOLERANCE = 0.2  # m
+NAMED_PER_REASON = 5  # tokens quoted per skip reason in the warning
+
+
+class CenterlineIndex:
+    """The centerline records of one map: polygons in an STRtree, lines and links by row."""
+
+    def __init__(self, nmap: NuScenesMap) -> None:
+        self.path = nmap.json_fname
+        self.skipped: dict[str, list[str]] = {}
+        tokens, polygons = self._polygons(nmap)
+        poses = nmap.discretize_lanes(tokens, RESOLUTION)
+        self.tokens: list[str] = []
+        lines: list[shapely.LineString] = []
+        kept_polygons: list[shapely.Polygon] = []
+        for token, polygon in zip(tokens, polygons, strict=True):
+            if not len(poses[token]):
+                self._skip("no arcline path", token)
+                continue
+            self.tokens.append(token)
+            lines.append(shapely.LineString(np.round(np.asarray(poses[token])[:, :2], 3)))
+            kept_polygons.append(polygon)
+        self.lines = np.asarray(lines, dtype=object)
+        self.polygons = np.asarray(kept_polygons, dtype=object)
+        self.tree = shapely.STRtree(self.polygons)
+        self.incoming, self.outgoing = self._links(nmap)
+        for reason, named in self.skipped.items():
+            shown = ", ".join(named[:NAMED_PER_REASON]) + (", ..." if len(named) > 5 else "")
+            LOGGER.warning(
+                "map %s: skipped %d centerline records: %s (%s)",
+                nmap.map_name,
+                len(named),
+                reason,
+                shown,
+            )
+
+    def _skip(self, reason: str, record: str) -> None:
+        self.skipped.setdefault(reason, []).append(record)
+
+    def _polygons(self, nmap: NuScenesMap) -> tuple[list[str], list[shapely.Polygon]]:
+        """Tokens and valid polygons of the centerline layers' records, in rule order."""
+        tokens: list[str] = []
+        polygons: list[shapely.Polygon] = []
+        xy = {node["token"]: (node["x"], node["y"]) for node in nmap.node}
+        for layer in CENTERLINE_LAYERS:
+            for record in getattr(nmap, layer):
+                if record.get("polygon_token") is None:
+                    self._skip(f"{layer}: null polygon_token", record["token"])
+                    continue
+                polygon = nmap.get("polygon", record["polygon_token"])
+                try:
+                    exterior = [xy[t] for t in polygon["exterior_node_tokens"]]
+                    holes = [[xy[t] for t in h["node_tokens"]] for h in polygon["holes"]]
+                except KeyError as error:
+                    raise InputError(
+                        self.path, record["token"], f"node {error} is not in the node table"
+                    ) from None
+                if len(exterior) < 3:
+                    self._skip(f"{layer}: degenerate polygon (< 3 nodes)", record["token"])
+                    continue
+                tokens.append(record["token"])
+                polygons.append(shapely.Polygon(exterior, [h for h in holes if h]))
+        valid = shapely.is_valid(np.asarray(polygons, dtype=object)) if polygons else []
+        for token, ok in zip(tokens, valid, strict=True):
+            if not ok:
+                self._skip("invalid polygon", token)
+        return (
+            [t for t, ok in zip(tokens, valid, strict=True) if ok],
+            [p for p, ok in zip(polygons, valid, strict=True) if ok],
+        )
+
+    def _links(self, nmap: NuScenesMap) -> tuple[list[list[int]], list[list[int]]]:
+        """Rows of each row's incoming and outgoing records (those with a centerline)."""
+        row = {token: i for i, token in enumerate(self.tokens)}
+        known = {r["token"] for layer in CENTERLINE_LAYERS for r in getattr(nmap, layer)}
+        incoming: list[list[int]] = []
+        outgoing: list[list[int]] = []
+        for token in self.tokens:
+            if token not in nmap.connectivity:
+                self._skip("no connectivity record (no links)", token)
+                incoming.append([])
+                outgoing.append([])
+                continue
+            for side, getter in (
+                (incoming, nmap.get_incoming_lane_ids),
+                (outgoing, nmap.get_outgoing_lane_ids),
+            ):
+                rows: list[int] = []
+                for other in getter(token):
+                    if other in row:
+                        rows.append(row[other])
+                    elif other not in known:
+                        self._skip(
+                            "connectivity names an unknown token (link dropped)",
+                            f"{token} -> {other}",
+                        )
+                side.append(rows)
+        return incoming, outgoing
+
+    def centerlines_many(
+        self, frames: Sequence[Frame], roi: Roi, frame_names: Sequence[str]
+    ) -> list[list[np.ndarray]]:
+        """Centerline polylines [K, 2] of each frame, in the rule's path order."""
+        if not frames or not len(self.lines):
+            return [[] for _ in frames]
+        patches = np.asarray([frame.patch(roi) for frame in frames], dtype=object)
+        frame_of_hit, hits = self.tree.query(patches, predicate="intersects")
+        order = np.lexsort((hits, frame_of_hit))
+        frame_of_hit, hits = frame_of_hit[order], hits[order]
+        spans = groups(frame_of_hit, len(frames))
+        moved = np.empty(len(hits), dtype=object)
+        for frame, rows in zip(frames, spans, strict=True):
+            moved[rows] = frame.to_frame(self.lines[hits[rows]])
+        parts, hit_of_part = line_parts(shapely.clip_by_rect(moved, *roi))
+        coords, part_of_vertex = shapely.get_coordinates(parts, return_index=True)
+        part_spans = groups(frame_of_hit[hit_of_part], len(frames))
+        vertex_bounds = np.searchsorted(part_of_vertex, np.arange(len(parts) + 1))
+        paths: list[np.ndarray] = []
+        paths_per_frame: list[int] = []
+        for f, rows in enumerate(part_spans):
+            frame_paths = self._frame_paths(
+                coords[vertex_bounds[rows.start] : vertex_bounds[rows.stop]],
+                part_of_vertex[vertex_bounds[rows.start] : vertex_bounds[rows.stop]] - rows.start,
+                hits[hit_of_part[rows]],
+                frame_names[f],
+            )
+            paths.extend(frame_paths)
+            paths_per_frame.append(len(frame_paths))
+        simplified = _simplify(paths)
+        bounds = np.cumsum([0, *paths_per_frame])
+        return [simplified[a:b] for a, b in itertools.pairwise(bounds)]
+
+    def _frame_paths(
+        self, coords: np.ndarray, part_of: np.ndarray, record_of_part: np.ndarray, name: str
+    ) -> list[np.ndarray]:
+        if not len(coords):
+            return []
+        records, position = np.unique(record_of_part, return_inverse=True)
+        where = {int(record): i for i, record in enumerate(records)}
+        lanes = frame_lanes(
+            coords,
+            part_of,
+            position,
+            [[where[r] for r in self.incoming[record] if r in where] for record in records],
+            [[where[r] for r in self.outgoing[record] if r in where] for record in records],
+        )
+        try:
+            return centerline_paths(lanes)
+        except PathLimitError as error:
+            raise InputError(self.path, name, str(error)) from None
+
+
+def _simplify(paths: list[np.ndarray]) -> list[np.ndarray]:
+    """Each path as a line simplified with 0.2 m tolerance (topology preserving), batched."""
+    if not paths:
+        return []
+    lines = shapely.linestrings(
+        np.concatenate(paths), indices=np.repeat(np.arange(len(paths)), [len(p) for p in paths])
+    )
+    simple = shapely.simplify(lines, SIMPLIFY_TOLERANCE, preserve_topology=True)
+    coords, line_of = shapely.get_coordinates(simple, return_index=True)
+    return [coords[rows] for rows in groups(line_of, len(paths))]
