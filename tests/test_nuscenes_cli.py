@@ -168,3 +168,34 @@ def test_a_nan_map_node_names_the_node(small_root: Path, tmp_path: Path, capsys)
         path.write_text(json.dumps(document))
     node = document["node"][0]["token"]
     _assert_bad_input(small_root, tmp_path, capsys, f"node {node}", "non-finite")
+
+
+@pytest.mark.slow  # two conversions of a synthetic dataset with lane connectors (~5 s)
+def test_centerline_class_leaves_the_three_classes_unchanged(tmp_path: Path, capsys) -> None:
+    root = tmp_path / "nus"
+    write_nuscenes(root, num_scenes=2, samples_per_scene=6, seed=3, lane_connectors=True)
+    four = "divider,ped_crossing,boundary,centerline"
+    assert main(_args(root, tmp_path / "three")) == 0
+    assert main(_args(root, tmp_path / "four", "--classes", four)) == 0
+    three_cache = MapCache(tmp_path / "three", with_mask=True)
+    four_cache = MapCache(tmp_path / "four", with_mask=True)
+    assert four_cache.config.classes == tuple(four.split(","))
+    assert len(three_cache) == len(four_cache) == 6
+    centerlines = 0
+    for three, four_sample in zip(three_cache, four_cache, strict=True):
+        assert three.sample_id == four_sample.sample_id
+        keep = four_sample.instance_class != 3
+        centerlines += int((~keep).sum())
+        assert (four_sample.instance_class[keep] == three.instance_class).all()
+        assert keep[: int(keep.sum())].all()  # centerlines come last
+        np.testing.assert_array_equal(four_sample.instance_points[keep], three.instance_points)
+        for a, b in zip(
+            [p for p, k in zip(four_sample.instance_polyline, keep, strict=True) if k],
+            three.instance_polyline,
+            strict=True,
+        ):
+            np.testing.assert_array_equal(a, b)
+        assert four_sample.mask.shape[0] == 4 and three.mask.shape[0] == 3
+        np.testing.assert_array_equal(four_sample.mask[:3], three.mask)
+        assert four_sample.mask[3].any() == (~keep).any()
+    assert centerlines >= 12

@@ -150,3 +150,50 @@ def test_city_scale_map() -> None:
     assert surfaces >= 3000
     extent = net.extent
     assert 2500 < extent[0] < 4500 and 2500 < extent[1] < 4500  # metres, like the real cities
+
+
+# The default writer's bytes before lane connectors existed (seed 5, 2 scenes of 3 samples).
+DEFAULT_DIGEST = "da452375afb29d30770ea3a8ab47dbbbd5986c040b4c8bf3e2f8808ce662a867"
+
+
+def test_default_output_is_unchanged_by_the_lane_connector_option(tmp_path: Path) -> None:
+    write_nuscenes(tmp_path, num_scenes=2, samples_per_scene=3, seed=5)
+    assert _digest(tmp_path) == DEFAULT_DIGEST
+
+
+def test_lane_connectors_follow_the_devkit_format(tmp_path: Path) -> None:
+    """The devkit reads and discretizes them; the discretized lanes lie in their polygons;
+    junctions have lanes with several outgoing and several incoming connectors; every other
+    record is as without connectors."""
+    kwargs = {"locations": ("boston-seaport",), "num_scenes": 1, "mask_resolution": None}
+    write_nuscenes(tmp_path / "plain", seed=4, **kwargs)
+    write_nuscenes(tmp_path / "lanes", seed=4, lane_connectors=True, **kwargs)
+    plain = json.loads((tmp_path / "plain/maps/expansion/boston-seaport.json").read_text())
+    nmap = NuScenesMap(dataroot=str(tmp_path / "lanes"), map_name="boston-seaport")
+    assert len(nmap.lane_connector) > len(nmap.lane) > 0
+    lanes_json = json.loads((tmp_path / "lanes/maps/expansion/boston-seaport.json").read_text())
+    for layer in ("road_segment", "lane", "ped_crossing", "road_divider", "lane_divider"):
+        assert lanes_json[layer] == plain[layer]
+    assert lanes_json["node"][: len(plain["node"])] == plain["node"]
+    plain_polygons = {p["token"]: p for p in plain["polygon"]}
+    for record in nmap.lane:
+        polygon = nmap.get("polygon", record["polygon_token"])
+        assert polygon == plain_polygons[record["polygon_token"]]
+    shapes = set()
+    tokens = [r["token"] for r in nmap.lane + nmap.lane_connector]
+    lane_tokens = {r["token"] for r in nmap.lane}
+    for token, poses in nmap.discretize_lanes(tokens, 0.5).items():
+        shapes.update(path["shape"] for path in nmap.get_arcline_path(token))
+        layer = "lane" if token in lane_tokens else "lane_connector"
+        record = nmap.get(layer, token)
+        polygon = nmap.extract_polygon(record["polygon_token"]).buffer(1e-6)
+        assert shapely.contains_xy(polygon, np.array(poses)[:, :2]).all()
+    assert {"LSL", "RSR", "LSR"} <= shapes  # left and right arcs and straight pieces
+    outgoing = [len(nmap.get_outgoing_lane_ids(r["token"])) for r in nmap.lane]
+    incoming = [len(nmap.get_incoming_lane_ids(r["token"])) for r in nmap.lane]
+    assert max(outgoing) >= 3 and max(incoming) >= 3
+    for connector in nmap.lane_connector:
+        [source] = nmap.get_incoming_lane_ids(connector["token"])
+        [target] = nmap.get_outgoing_lane_ids(connector["token"])
+        assert connector["token"] in nmap.get_outgoing_lane_ids(source)
+        assert connector["token"] in nmap.get_incoming_lane_ids(target)

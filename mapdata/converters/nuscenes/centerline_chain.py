@@ -6,7 +6,7 @@ record to this record's start and from this end to each kept outgoing record's s
 numbered in the order those edges are added. Its paths are computed exactly, but fast:
 
 * node numbering and edge de-duplication are numpy sorts over all vertices at once;
-* runs of pass-through nodes (in- and out-degree 1, no self-loop) become one chain node each,
+* runs of pass-through nodes (in- and out-degree 1) become one chain node each,
   so the shared `LaneGraph` walks only the junction structure. A chain can only be entered from
   the node before it, so a path is simple in the contracted graph exactly when it is simple in
   the full one, and roots, leaves and successor order are unchanged: the walk yields the same
@@ -125,9 +125,8 @@ def centerline_paths(lanes: FrameLanes, max_paths: int = MAX_PATHS) -> list[np.n
     in_degree = np.bincount(v, minlength=count)
     successor = np.arange(count)
     successor[u] = v  # the only successor where out-degree is 1
-    self_loop = np.zeros(count, bool)
-    self_loop[u[u == v]] = True
-    passing = (in_degree == 1) & (out_degree == 1) & ~self_loop
+    # A node whose only edges are a self-loop passes too: it is unreachable, so harmless.
+    passing = (in_degree == 1) & (out_degree == 1)
     exit_node, members, run_end = _chains(passing, successor)
     position = np.empty(count, np.int64)
     position[members] = np.arange(len(members))

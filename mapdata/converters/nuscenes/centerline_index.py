@@ -22,7 +22,7 @@ import numpy as np
 import shapely
 from nuscenes.map_expansion.map_api import NuScenesMap
 
-from mapdata.converters.lane_graph import PathLimitError
+from mapdata.converters.lane_graph import MAX_PATHS, PathLimitError
 from mapdata.converters.nuscenes.centerline_chain import centerline_paths, frame_lanes
 from mapdata.errors import InputError
 from mapdata.geometry import Frame
@@ -178,7 +178,7 @@ class CenterlineIndex:
             [[where[r] for r in self.outgoing[record] if r in where] for record in records],
         )
         try:
-            return centerline_paths(lanes)
+            return centerline_paths(lanes, MAX_PATHS)
         except PathLimitError as error:
             raise InputError(self.path, name, str(error)) from None
 

@@ -1,0 +1,236 @@
+"""nuScenes centerlines (GT_SPEC "nuScenes rules" 4): indexed path against the literal reference.
+
+On a synthetic map with lane connectors (arcline paths and connectivity read and discretized by
+the real devkit), at random poses and both origins: the same centerlines, in the same order,
+with the same points. The contracted chaining is checked against networkx on random graphs;
+bad records are skipped, counted and named; the path bound names the sample.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import logging
+import math
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from nuscenes.map_expansion.map_api import NuScenesMap
+
+from mapdata.converters.nuscenes import centerline_index
+from mapdata.converters.nuscenes.centerline_chain import centerline_paths, frame_lanes
+from mapdata.converters.nuscenes.map_index import MapIndex
+from mapdata.errors import InputError
+from mapdata.geometry import Frame
+from mapdata.synthetic.nuscenes import write_nuscenes
+from mapdata.types import MapClass
+from tests.reference.nuscenes import reference_centerlines
+
+LOCATION = "boston-seaport"
+ROI = (-30.0, -15.0, 30.0, 15.0)
+
+
+def _write(root: Path) -> None:
+    write_nuscenes(
+        root,
+        locations=(LOCATION,),
+        num_scenes=1,
+        samples_per_scene=2,
+        seed=7,
+        mask_resolution=None,
+        placeholder_files=False,
+        lane_connectors=True,
+    )
+
+
+@pytest.fixture(scope="module")
+def city(tmp_path_factory: pytest.TempPathFactory) -> tuple[NuScenesMap, MapIndex, np.ndarray]:
+    root = tmp_path_factory.mktemp("nuscenes")
+    _write(root)
+    nmap = NuScenesMap(dataroot=str(root), map_name=LOCATION)
+    lane_points = np.concatenate(
+        [
+            np.array(p)[:, :2]
+            for p in nmap.discretize_lanes([r["token"] for r in nmap.lane], 0.5).values()
+        ]
+    )
+    return nmap, MapIndex(nmap, centerlines=True), lane_points
+
+
+def _pose(x: float, y: float, yaw: float) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
+    pose[:2, 3] = (x, y)
+    return pose
+
+
+def _lidar2ego(rng: np.random.Generator) -> np.ndarray:
+    matrix = _pose(0.0, 0.0, -math.pi / 2 + rng.normal(0, 0.02))
+    matrix[:3, 3] = (rng.uniform(0.5, 1.5), rng.uniform(-0.3, 0.3), 1.8)
+    return matrix
+
+
+def _centerlines(index: MapIndex, frames: list[Frame]) -> list[list[np.ndarray]]:
+    found = index.instances_many(frames, ROI, [f"sample{i}" for i in range(len(frames))])
+    return [[i.polyline for i in sample if i.class_id == MapClass.CENTERLINE] for sample in found]
+
+
+def _assert_same(ours: list[np.ndarray], reference: list[np.ndarray]) -> None:
+    assert len(ours) == len(reference)
+    for mine, theirs in zip(ours, reference, strict=True):
+        assert mine.shape == theirs.shape
+        np.testing.assert_allclose(mine, theirs, rtol=0, atol=1e-9)
+
+
+@pytest.mark.slow  # 80 reference frames (~5 s)
+def test_matches_the_reference_at_random_poses_both_origins(city) -> None:
+    """80 poses on the lanes, one scene batch per origin: count, order and points agree."""
+    nmap, index, lane_points = city
+    rng = np.random.default_rng(3)
+    for origin in ("lidar", "ego"):
+        poses = []
+        for _ in range(40):
+            x, y = lane_points[rng.integers(len(lane_points))] + rng.normal(0, 2, 2)
+            poses.append((_pose(x, y, rng.uniform(-math.pi, math.pi)), _lidar2ego(rng)))
+        frames = [Frame.from_pose(e2g, origin, l2e) for e2g, l2e in poses]
+        batch = _centerlines(index, frames)
+        junction_frames = 0
+        for (e2g, l2e), ours in zip(poses, batch, strict=True):
+            reference = reference_centerlines(nmap, e2g, l2e, ROI, origin)
+            _assert_same(ours, reference)
+            starts = {tuple(line[0]) for line in reference}
+            junction_frames += len(starts) < len(reference)  # paths sharing a root: a fork
+        assert junction_frames >= 5  # the enumeration through junctions is exercised
+
+
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    fraction=st.floats(0, 1),
+    yaw=st.floats(-math.pi, math.pi),
+    origin=st.sampled_from(["lidar", "ego"]),
+)
+def test_property_one_frame_matches_the_reference(city, fraction, yaw, origin) -> None:
+    nmap, index, lane_points = city
+    x, y = lane_points[int(fraction * (len(lane_points) - 1))]
+    e2g, l2e = _pose(x, y, yaw), _lidar2ego(np.random.default_rng(0))
+    [ours] = _centerlines(index, [Frame.from_pose(e2g, origin, l2e)])
+    _assert_same(ours, reference_centerlines(nmap, e2g, l2e, ROI, origin))
+
+
+def test_three_classes_have_no_centerlines_and_the_same_other_instances(city) -> None:
+    _, index, lane_points = city
+    frame = Frame.from_pose(_pose(*lane_points[100], 0.3))
+    with_lanes = index.instances_many([frame], ROI, ["s"])[0]
+    without = index.instances_many([frame], ROI)[0]
+    assert [i.class_id for i in without] == [
+        i.class_id for i in with_lanes if i.class_id != MapClass.CENTERLINE
+    ]
+    assert any(i.class_id == MapClass.CENTERLINE for i in with_lanes)
+    assert with_lanes[-1].class_id == MapClass.CENTERLINE  # centerlines come last
+    with pytest.raises(ValueError, match="without centerlines"):
+        _no_lanes(index).instances_many([frame], ROI, ["s"])
+
+
+def _no_lanes(index: MapIndex) -> MapIndex:
+    clone = MapIndex.__new__(MapIndex)
+    clone.__dict__.update(index.__dict__, centerlines=None)
+    return clone
+
+
+def _networkx_paths(
+    parts: list[np.ndarray], record_of_part: list[int], links: list[tuple[list[int], list[int]]]
+) -> list[np.ndarray]:
+    """The rule's graph built literally with networkx, its root-to-leaf paths in order."""
+    graph = nx.DiGraph()
+    keys = [[tuple(row) for row in np.round(part, 3).tolist()] for part in parts]
+    first = {r: keys[record_of_part.index(r)][0] for r in set(record_of_part)}
+    last = {r: keys[len(record_of_part) - 1 - record_of_part[::-1].index(r)][-1] for r in first}
+    for record, (preds, succs) in enumerate(links):
+        for i, owner in enumerate(record_of_part):
+            if owner == record:
+                for tail, head in itertools.pairwise(keys[i]):
+                    graph.add_edge(tail, head)
+        for pred in preds:
+            graph.add_edge(last[pred], first[record])
+        for succ in succs:
+            graph.add_edge(last[record], first[succ])
+    roots = [n for n, d in graph.in_degree() if d == 0]
+    leaves = [n for n, d in graph.out_degree() if d == 0]
+    return [np.array(p) for root in roots for p in nx.all_simple_paths(graph, root, leaves)]
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), records=st.integers(1, 6))
+def test_property_contracted_chaining_equals_networkx(data, records) -> None:
+    """Random records on a 4 x 4 grid of vertices (so lines share, cross and loop), random links:
+    the contracted walk yields networkx's paths, in its order."""
+    point = st.tuples(st.integers(0, 3), st.integers(0, 3))
+    parts: list[np.ndarray] = []
+    record_of_part: list[int] = []
+    for record in range(records):
+        for _ in range(data.draw(st.integers(1, 2))):
+            line = data.draw(st.lists(point, min_size=2, max_size=6))
+            parts.append(np.array(line, dtype=np.float64) * 1.5)
+            record_of_part.append(record)
+    others = st.lists(st.integers(0, records - 1), max_size=3)
+    links = [(data.draw(others), data.draw(others)) for _ in range(records)]
+    lanes = frame_lanes(
+        np.concatenate(parts),
+        np.repeat(np.arange(len(parts)), [len(p) for p in parts]),
+        np.array(record_of_part),
+        [preds for preds, _ in links],
+        [succs for _, succs in links],
+    )
+    ours = centerline_paths(lanes)
+    expected = _networkx_paths(parts, record_of_part, links)
+    assert len(ours) == len(expected)
+    for mine, theirs in zip(ours, expected, strict=True):
+        np.testing.assert_array_equal(mine, theirs)
+
+
+def test_path_bound_names_the_sample(city, monkeypatch: pytest.MonkeyPatch) -> None:
+    _, index, lane_points = city
+    frame = Frame.from_pose(_pose(*lane_points[100], 0.3))
+    monkeypatch.setattr(centerline_index, "MAX_PATHS", 1)
+    with pytest.raises(InputError, match=r"\[sample0\].*more than 1 root-to-leaf lane paths"):
+        _centerlines(index, [frame])
+
+
+def test_bad_records_are_skipped_counted_and_named(tmp_path: Path, caplog) -> None:
+    """A lane without an arcline path, a link to an unknown token, a record without
+    connectivity: skipped (or the link dropped), one warning naming them, GT as the rule says."""
+    _write(tmp_path)
+    path = tmp_path / "maps" / "expansion" / f"{LOCATION}.json"
+    document = json.loads(path.read_text())
+    no_arcline, unknown_link, no_links = (r["token"] for r in document["lane"][3:6])
+    del document["arcline_path_3"][no_arcline]
+    document["connectivity"][unknown_link]["outgoing"].append("f" * 32)
+    del document["connectivity"][no_links]
+    path.write_text(json.dumps(document))
+    nmap = NuScenesMap(dataroot=str(tmp_path), map_name=LOCATION)
+    with caplog.at_level(logging.WARNING):
+        index = MapIndex(nmap, centerlines=True)
+    assert index.centerlines is not None
+    assert index.centerlines.skipped == {
+        "no arcline path": [no_arcline],
+        "no connectivity record (no links)": [no_links],
+        "connectivity names an unknown token (link dropped)": [f"{unknown_link} -> {'f' * 32}"],
+    }
+    assert no_arcline not in index.centerlines.tokens
+    text = caplog.text
+    assert "skipped 1 centerline records: no arcline path" in text and no_arcline in text
+    assert no_links in text and unknown_link in text
+    # Around the damaged lanes the GT is still the rule's (the reference skips them the same way).
+    for token in (no_arcline, unknown_link, no_links):
+        polygon = nmap.extract_polygon(nmap.get("lane", token)["polygon_token"])
+        x, y = shapely.centroid(polygon).coords[0]
+        e2g, l2e = _pose(x, y, 0.7), _lidar2ego(np.random.default_rng(1))
+        [ours] = _centerlines(index, [Frame.from_pose(e2g, "lidar", l2e)])
+        _assert_same(ours, reference_centerlines(nmap, e2g, l2e, ROI, "lidar"))
