@@ -7,7 +7,9 @@ Writes a synthetic nuScenes dataset (one city-sized map, `--scale 9`: > 5,000 di
   * reference: the literal per-record loops of tests/reference/nuscenes.py plus the same
     `make_sample`, on a subset of the same samples,
 and prints samples/s per worker (median over repeats, CPU time of this process, and wall
-time) and the ratio. Run: `PYTHONPATH=. python scripts/bench_nuscenes.py`.
+time) and the ratio. `--centerlines` writes the map with lane connectors and converts the four
+classes (the reference adds its literal rule 4, devkit + networkx, per sample).
+Run: `PYTHONPATH=. OMP_NUM_THREADS=1 python scripts/bench_nuscenes.py [--centerlines]`.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from mapdata.converters.nuscenes.maps import load_map_index
 from mapdata.converters.nuscenes.tables import load_devkit
 from mapdata.sample import make_sample
 from mapdata.synthetic.nuscenes import write_nuscenes
-from mapdata.types import GTConfig, MapClass, MapInstance, MapSample
+from mapdata.types import ALL_CLASS_NAMES, CLASS_NAMES, GTConfig, MapClass, MapInstance, MapSample
 
 VERSION = "v1.0-mini"
 LOCATION = "boston-seaport"
@@ -50,9 +52,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--reference-samples", type=int, default=10)
     parser.add_argument("--origin", choices=["lidar", "ego"], default="lidar")
+    parser.add_argument(
+        "--centerlines",
+        action="store_true",
+        help="four classes, on a map with lane connectors (default: off, the three classes)",
+    )
     args = parse_args(parser, argv, QUICK_ARGS)
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    from tests.reference.nuscenes import reference_instances
+    from tests.reference.nuscenes import reference_centerlines, reference_instances
 
     with tempfile.TemporaryDirectory() as scratch:
         root = args.root or Path(scratch)
@@ -67,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
                 scale=args.scale,
                 mask_resolution=None,
                 placeholder_files=False,
+                lane_connectors=args.centerlines,
             )
             counts = info.map_records[LOCATION]
             print(
@@ -74,9 +82,11 @@ def main(argv: list[str] | None = None) -> int:
                 f"{counts['road_divider'] + counts['lane_divider']} dividers, "
                 f"{counts['line']} lines, {counts['polygon']} polygons "
                 f"({counts['ped_crossing']} crossings, {counts['road_segment']} road segments, "
-                f"{counts['lane']} lanes), {info.num_samples} samples"
+                f"{counts['lane']} lanes, {counts['lane_connector']} lane connectors), "
+                f"{info.num_samples} samples"
             )
-        config = GTConfig(origin=args.origin)
+        classes = ALL_CLASS_NAMES if args.centerlines else CLASS_NAMES
+        config = GTConfig(origin=args.origin, classes=classes)
         converters = [
             NuScenesConverter(root, VERSION, s, config) for s in ("mini_train", "mini_val")
         ]
@@ -85,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         load_devkit(str(root), VERSION)
         print(f"devkit tables loaded in {time.perf_counter() - start:.1f} s")
         start = time.perf_counter()
-        load_map_index(str(root), LOCATION)
+        load_map_index(str(root), LOCATION, config.has_centerline)
         print(f"map index built in {time.perf_counter() - start:.1f} s (once per worker)")
 
         def indexed() -> int:
@@ -111,6 +121,11 @@ def main(argv: list[str] | None = None) -> int:
                     for c, lines in found.items()
                     for line in lines
                 ]
+                if config.has_centerline:
+                    lanes = reference_centerlines(
+                        nmap, sample.ego2global, sample.lidar2ego, config.roi, config.origin
+                    )
+                    instances += [MapInstance(MapClass.CENTERLINE, line, False) for line in lanes]
                 make_sample(
                     sample_id=sample.sample_id,
                     dataset="nuscenes",

@@ -18,7 +18,7 @@ import networkx as nx
 import numpy as np
 import pytest
 import shapely
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from nuscenes.map_expansion.map_api import NuScenesMap
 
@@ -234,3 +234,20 @@ def test_bad_records_are_skipped_counted_and_named(tmp_path: Path, caplog) -> No
         e2g, l2e = _pose(x, y, 0.7), _lidar2ego(np.random.default_rng(1))
         [ours] = _centerlines(index, [Frame.from_pose(e2g, "lidar", l2e)])
         _assert_same(ours, reference_centerlines(nmap, e2g, l2e, ROI, "lidar"))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    steps=st.lists(st.tuples(st.floats(-3, 3), st.floats(-3, 3)), min_size=1, max_size=40),
+    monotone=st.booleans(),
+)
+def test_property_batched_simplify_is_the_topology_preserving_one(steps, monotone) -> None:
+    """The plain Douglas-Peucker shortcut for chord-monotone paths changes no result."""
+    moves = np.array(steps)
+    if monotone:
+        moves[:, 0] = np.abs(moves[:, 0]) + 0.01  # every step forward along x
+    path = np.round(np.cumsum(np.vstack([[0.0, 0.0], moves]), axis=0), 3)
+    assume(not (np.diff(path, axis=0) == 0).all(axis=1).any())  # never on a simple path
+    [ours] = centerline_index._simplify([path])
+    expected = shapely.simplify(shapely.LineString(path), 0.2, preserve_topology=True)
+    np.testing.assert_array_equal(ours, shapely.get_coordinates(expected))

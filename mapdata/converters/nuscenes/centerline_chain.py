@@ -62,21 +62,20 @@ def _edges(lanes: FrameLanes) -> tuple[np.ndarray, np.ndarray]:
     return tails[order], heads[order]
 
 
-def _node_ids(rounded: np.ndarray, visits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Node of every vertex (numbered by first visit) and the first vertex of each node."""
-    by_key = np.lexsort((rounded[:, 1], rounded[:, 0]))
-    keys = rounded[by_key]
-    new_key = np.r_[True, (keys[1:] != keys[:-1]).any(axis=1)]
-    group = np.empty(len(rounded), np.int64)
-    group[by_key] = np.cumsum(new_key) - 1
-    first_visit = np.full(int(group.max()) + 1, len(visits), np.int64)
-    np.minimum.at(first_visit, group[visits], np.arange(len(visits)))
-    visited = first_visit < len(visits)
-    rank = np.full(len(first_visit), -1, np.int64)
-    order = np.argsort(first_visit[visited], kind="stable")
-    rank[np.flatnonzero(visited)[order]] = np.arange(len(order))
-    node_vertex = visits[np.sort(first_visit[visited])]
-    return rank[group], node_vertex
+def _node_ids(millimetres: np.ndarray, visits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Node of every vertex (numbered by first visit) and the first vertex of each node.
+
+    `millimetres` [V, 2] are the vertices on the 1 mm grid as integers (exact keys).
+    """
+    low = millimetres.min(axis=0)
+    span = int(millimetres[:, 1].max() - low[1]) + 1
+    key = (millimetres[:, 0] - low[0]) * span + (millimetres[:, 1] - low[1])
+    _, group = np.unique(key, return_inverse=True)
+    groups_by_visit, first_visit = np.unique(group[visits], return_index=True)
+    rank = np.full(int(group.max()) + 1, -1, np.int64)
+    order = np.argsort(first_visit)
+    rank[groups_by_visit[order]] = np.arange(len(order))
+    return rank[group], visits[first_visit[order]]
 
 
 def _chains(
@@ -94,6 +93,8 @@ def _chains(
     last = np.where(passing & passing[step], step, nodes)  # last pass node of the chain
     distance = np.where(passing & passing[step], 1, 0)
     for _ in range(max(1, int(np.ceil(np.log2(count + 1))) + 1)):
+        if (last[last] == last).all():
+            break
         distance = distance + distance[last] * (last != nodes)
         last = last[last]
     exit_node = np.where(passing, successor[last], nodes)
@@ -111,10 +112,13 @@ def centerline_paths(lanes: FrameLanes, max_paths: int = MAX_PATHS) -> list[np.n
     """Every root-to-leaf simple path of the frame's graph, as [K, 2] vertices (1 mm grid)."""
     if not len(lanes.coords):
         return []
-    rounded = np.round(lanes.coords, GRID) + 0.0  # + 0.0: one key for -0.0 and 0.0
+    # np.round(x, 3) is rint(x * 1000) / 1000: the integers are exact keys of the rounded
+    # vertices (and -0.0 and 0.0 share one, as in a dict of tuples).
+    millimetres = np.rint(lanes.coords * 10.0**GRID)
+    rounded = millimetres / 10.0**GRID
     tails, heads = _edges(lanes)
     visits = np.stack([tails, heads], axis=1).ravel()
-    node_of_vertex, node_vertex = _node_ids(rounded, visits)
+    node_of_vertex, node_vertex = _node_ids(millimetres.astype(np.int64), visits)
     node_xy = rounded[node_vertex]
     count = len(node_vertex)
     u, v = node_of_vertex[tails], node_of_vertex[heads]
@@ -130,30 +134,63 @@ def centerline_paths(lanes: FrameLanes, max_paths: int = MAX_PATHS) -> list[np.n
     exit_node, members, run_end = _chains(passing, successor)
     position = np.empty(count, np.int64)
     position[members] = np.arange(len(members))
+    graph, via = _contracted(u, v, passing, exit_node)
+    interior: dict[int, list[int]] = {}
 
-    graph = LaneGraph()
-    by_tail = np.argsort(u, kind="stable")
-    for tail, head in zip(u[by_tail].tolist(), v[by_tail].tolist(), strict=True):
-        if passing[tail]:
-            continue
-        if passing[head]:
-            graph.add_edge(tail, ~head)
-            graph.add_edge(~head, int(exit_node[head]))
-        else:
-            graph.add_edge(tail, head)
+    def chain(head: int) -> list[int]:
+        if head not in interior:
+            interior[head] = members[position[head] : run_end[head]].tolist()
+        return interior[head]
+
     keys = graph.nodes
     result: list[np.ndarray] = []
     for path in graph.simple_paths_root_to_leaf(max_paths):
-        pieces: list[np.ndarray] = []
+        vertices: list[int] = []
+        previous = None
         for index in path:
-            key = int(keys[index])  # type: ignore[call-overload]
-            if key >= 0:
-                pieces.append(np.array([key]))
-            else:
-                head = ~key
-                pieces.append(members[position[head] : run_end[head]])
-        result.append(node_xy[np.concatenate(pieces)])
+            key: int = keys[index]  # type: ignore[assignment]
+            if key < 0:
+                vertices.extend(chain(~key))
+                continue
+            head = via.get((previous, key)) if previous is not None else None
+            if head is not None:
+                vertices.extend(chain(head))
+            vertices.append(key)
+            previous = key
+        result.append(node_xy[vertices])
     return result
+
+
+def _contracted(
+    u: np.ndarray, v: np.ndarray, passing: np.ndarray, exit_node: np.ndarray
+) -> tuple[LaneGraph, dict[tuple[int, int], int]]:
+    """The graph on the non-pass nodes (keys >= 0) with each chain as an edge b -> exit.
+
+    Where one node has several routes to the same node (chains or a direct edge), each chain
+    among them keeps a node of its own (key ~head) so the routes stay distinct. Returns the
+    graph and the chain head of every chain edge (b, exit).
+    """
+    by_tail = np.argsort(u, kind="stable")
+    tails, heads = u[by_tail], v[by_tail]
+    keep = ~passing[tails]
+    tails, heads = tails[keep], heads[keep]
+    chained = passing[heads]
+    targets = np.where(chained, exit_node[heads], heads)
+    pair = tails * len(passing) + targets
+    _, inverse, counts = np.unique(pair, return_inverse=True, return_counts=True)
+    own_node = chained & (counts[inverse] > 1)
+    graph = LaneGraph()
+    via: dict[tuple[int, int], int] = {}
+    rows = zip(tails.tolist(), heads.tolist(), targets.tolist(), chained, own_node, strict=True)
+    for tail, head, target, is_chain, is_own in rows:
+        if is_own:
+            graph.add_edge(tail, ~head)
+            graph.add_edge(~head, target)
+        else:
+            graph.add_edge(tail, target)
+            if is_chain:
+                via[(tail, target)] = head
+    return graph, via
 
 
 def frame_lanes(

@@ -32,6 +32,7 @@ LOGGER = logging.getLogger(__name__)
 CENTERLINE_LAYERS = ("lane_connector", "lane")
 RESOLUTION = 0.5  # m, the devkit's discretization step
 SIMPLIFY_TOLERANCE = 0.2  # m
+MONOTONE_MARGIN = 1e-9  # relative: far above float error, so "monotone" holds exactly
 NAMED_PER_REASON = 5  # tokens quoted per skip reason in the warning
 
 
@@ -184,12 +185,34 @@ class CenterlineIndex:
 
 
 def _simplify(paths: list[np.ndarray]) -> list[np.ndarray]:
-    """Each path as a line simplified with 0.2 m tolerance (topology preserving), batched."""
+    """Each path as a line simplified with 0.2 m tolerance (topology preserving), batched.
+
+    GEOS's topology-preserving simplifier runs Douglas-Peucker's recursion and only deviates
+    from it where a flattened segment would cross another part of the line. A path strictly
+    monotone along its chord (every segment's projection on end - start positive) cannot
+    cross itself that way: the segments of disjoint sections project on disjoint intervals.
+    Those paths (nearly all lanes) take the plain Douglas-Peucker call, 20x cheaper, with the
+    same result; the others the topology-preserving one.
+    """
     if not paths:
         return []
-    lines = shapely.linestrings(
-        np.concatenate(paths), indices=np.repeat(np.arange(len(paths)), [len(p) for p in paths])
+    lengths = np.array([len(p) for p in paths])
+    path_of_vertex = np.repeat(np.arange(len(paths)), lengths)
+    coords = np.concatenate(paths)
+    lines = shapely.linestrings(coords, indices=path_of_vertex)
+    ends = np.cumsum(lengths)
+    chord = coords[ends - 1] - coords[ends - lengths]
+    inner = np.flatnonzero(path_of_vertex[1:] == path_of_vertex[:-1])
+    steps = coords[inner + 1] - coords[inner]
+    owner = path_of_vertex[inner]
+    along = np.einsum("ij,ij->i", steps, chord[owner])
+    margin = MONOTONE_MARGIN * np.linalg.norm(steps, axis=1) * np.linalg.norm(chord[owner], axis=1)
+    crossing = np.zeros(len(paths), bool)
+    crossing[owner[along <= margin]] = True
+    simple = np.empty(len(paths), dtype=object)
+    simple[~crossing] = shapely.simplify(
+        lines[~crossing], SIMPLIFY_TOLERANCE, preserve_topology=False
     )
-    simple = shapely.simplify(lines, SIMPLIFY_TOLERANCE, preserve_topology=True)
-    coords, line_of = shapely.get_coordinates(simple, return_index=True)
-    return [coords[rows] for rows in groups(line_of, len(paths))]
+    simple[crossing] = shapely.simplify(lines[crossing], SIMPLIFY_TOLERANCE, preserve_topology=True)
+    out, line_of = shapely.get_coordinates(simple, return_index=True)
+    return [out[rows] for rows in groups(line_of, len(paths))]
