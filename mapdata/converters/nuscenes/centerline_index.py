@@ -59,7 +59,9 @@ class CenterlineIndex:
         self.tree = shapely.STRtree(self.polygons)
         self.incoming, self.outgoing = self._links(nmap)
         for reason, named in self.skipped.items():
-            shown = ", ".join(named[:NAMED_PER_REASON]) + (", ..." if len(named) > 5 else "")
+            shown = ", ".join(named[:NAMED_PER_REASON]) + (
+                ", ..." if len(named) > NAMED_PER_REASON else ""
+            )
             LOGGER.warning(
                 "map %s: skipped %d centerline records: %s (%s)",
                 nmap.map_name,
