@@ -181,7 +181,14 @@ def _contracted(
     own_node = chained & (counts[inverse] > 1)
     graph = LaneGraph()
     via: dict[tuple[int, int], int] = {}
-    rows = zip(tails.tolist(), heads.tolist(), targets.tolist(), chained, own_node, strict=True)
+    rows = zip(
+        tails.tolist(),
+        heads.tolist(),
+        targets.tolist(),
+        chained.tolist(),
+        own_node.tolist(),
+        strict=True,
+    )
     for tail, head, target, is_chain, is_own in rows:
         if is_own:
             graph.add_edge(tail, ~head)
