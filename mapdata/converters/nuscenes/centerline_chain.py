@@ -89,6 +89,16 @@ def _chains(
     """
     count = len(passing)
     nodes = np.arange(count)
+    members = np.flatnonzero(passing)
+    linked = passing[successor[members]]  # the member's successor passes too
+    if (successor[members[linked]] == members[linked] + 1).all():
+        # The usual case: every chain is a run of consecutive nodes (numbered in vertex order).
+        ends = np.flatnonzero(~linked) + 1
+        run_end = np.zeros(count, np.int64)
+        run_end[members] = np.repeat(ends, np.diff(np.r_[0, ends]))
+        exit_node = nodes.copy()
+        exit_node[members] = successor[members[run_end[members] - 1]]
+        return exit_node, members, run_end
     step = np.where(passing, successor, nodes)
     last = np.where(passing & passing[step], step, nodes)  # last pass node of the chain
     distance = np.where(passing & passing[step], 1, 0)
@@ -98,7 +108,6 @@ def _chains(
         distance = distance + distance[last] * (last != nodes)
         last = last[last]
     exit_node = np.where(passing, successor[last], nodes)
-    members = np.flatnonzero(passing)
     members = members[np.lexsort((-distance[members], last[members]))]
     run_end = np.zeros(count, np.int64)
     if len(members):
