@@ -15,8 +15,7 @@ from nuscenes.map_expansion.map_api import NuScenesMap
 from mapdata.converters.nuscenes import NuScenesConverter, NuScenesTask
 from mapdata.converters.nuscenes.map_index import MapIndex
 from mapdata.converters.nuscenes.maps import load_map_index
-from mapdata.converters.nuscenes.scene import CAMERAS
-from mapdata.converters.nuscenes.tables import load_devkit
+from mapdata.converters.nuscenes.tables import CAMERAS, load_devkit
 from mapdata.errors import InputError
 from mapdata.geometry import Frame
 from mapdata.run import RunOptions, run_conversion

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 import shapely
 
-from mapdata.converters.nuscenes.tables import TABLES
+from mapdata.converters.nuscenes.tables import CAMERAS, TABLES
 from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
 from mapdata.synthetic.nuscenes_roads import LANE_WIDTH, RoadNetwork, generate_network
 
@@ -29,14 +29,6 @@ LOCATIONS = (
     "boston-seaport",
     "singapore-queenstown",
     "singapore-hollandvillage",
-)
-CAMERAS = (
-    "CAM_FRONT",
-    "CAM_FRONT_RIGHT",
-    "CAM_FRONT_LEFT",
-    "CAM_BACK",
-    "CAM_BACK_LEFT",
-    "CAM_BACK_RIGHT",
 )
 _CAMERA_YAW_DEG = {
     "CAM_FRONT": 0.0,

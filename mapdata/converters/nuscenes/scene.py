@@ -17,7 +17,7 @@ import numpy as np
 from nuscenes.nuscenes import NuScenes
 
 from mapdata.converters.nuscenes.maps import load_map_index
-from mapdata.converters.nuscenes.tables import pose_matrix
+from mapdata.converters.nuscenes.tables import CAMERAS, pose_matrix
 from mapdata.errors import InputError
 from mapdata.geometry import Frame
 from mapdata.sample import make_sample
@@ -25,14 +25,6 @@ from mapdata.types import CameraRecord, Discard, DiscardReason, GTConfig, MapIns
 
 DATASET = "nuscenes"
 LIDAR = "LIDAR_TOP"
-CAMERAS = (
-    "CAM_FRONT",
-    "CAM_FRONT_RIGHT",
-    "CAM_FRONT_LEFT",
-    "CAM_BACK",
-    "CAM_BACK_LEFT",
-    "CAM_BACK_RIGHT",
-)
 
 
 class SceneReader:

@@ -35,6 +35,16 @@ TABLES = (
     "visibility",
 )
 
+# The six cameras of a nuScenes sample, in the baseline's (and the info pickle's) order.
+CAMERAS = (
+    "CAM_FRONT",
+    "CAM_FRONT_RIGHT",
+    "CAM_FRONT_LEFT",
+    "CAM_BACK",
+    "CAM_BACK_LEFT",
+    "CAM_BACK_RIGHT",
+)
+
 
 def check_dataroot(root: str | Path, version: str) -> Path:
     """The table folder of `version` under `root`, with all 13 tables; else InputError."""
