@@ -2,7 +2,7 @@
 
 Writes a synthetic nuScenes dataset (official layout, loaded by the real devkit) and a
 synthetic Argoverse 2 split (sensor layout, read with the real av2 package), converts both
-with `prepare_nuscenes` / `prepare_av2`, trains MapGR on a short schedule, evaluates its
+with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`), evaluates its
 predictions with `evaluate_map`, renders pictures with `mapdata show`, and prints where
 everything is. Each step is the same function call as its command line.
 """
@@ -19,8 +19,11 @@ from pathlib import Path
 from mapdata.cli import evaluate_map, prepare_av2, prepare_nuscenes, show, train_mapgr
 from mapdata.converters.synthetic.av2 import SyntheticAv2Log, write_av2_split
 from mapdata.converters.synthetic.nuscenes import write_nuscenes
+from mapdata.mapgr.presets import PRESETS
 
 NUSCENES_VERSION = "v1.0-mini"
+# The MapGR preset the demo trains: small enough to learn visibly in minutes on a CPU.
+DEMO_PRESET = "cpu-small"
 
 
 def _step(title: str, command: Callable[[list[str]], int], argv: list[str]) -> None:
@@ -83,7 +86,7 @@ def run_demo(out: Path, steps: int, workers: int, seed: int) -> dict[str, Path]:
     )
     run_dir = out / "runs" / "mapgr"
     _step(
-        "train_mapgr (short CPU schedule)",
+        f"train_mapgr (preset {DEMO_PRESET}: {PRESETS[DEMO_PRESET].description})",
         train_mapgr.main,
         [
             "--data",
@@ -92,18 +95,13 @@ def run_demo(out: Path, steps: int, workers: int, seed: int) -> dict[str, Path]:
             str(caches["nuscenes_val"]),
             "--out",
             str(run_dir),
+            "--preset",
+            DEMO_PRESET,
             "--steps",
             str(steps),
             "--seed",
             str(seed),
-            "--val-every",
-            "0",
-            "--batch-size",
-            "4",
-            "--embed-dims",
-            "64",
-            "--grl-hidden",
-            "256",
+            "--overwrite",
         ],
     )
     predictions = sorted((run_dir / "predictions").glob("*.parquet"))[-1]
@@ -147,10 +145,24 @@ def run_demo(out: Path, steps: int, workers: int, seed: int) -> dict[str, Path]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="mapdata demo", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("mapdata-demo"))
-    parser.add_argument("--steps", type=int, default=150, help="MapGR training steps")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("mapdata-demo"),
+        help="output folder (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=PRESETS[DEMO_PRESET].steps,
+        help=f"MapGR training steps of the {DEMO_PRESET} preset (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=2, help="conversion processes (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of data and training (default: 0)"
+    )
     args = parser.parse_args(argv)
     start = time.perf_counter()
     try:
@@ -165,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"demo done in {time.perf_counter() - start:.0f} s: nuScenes mini_val "
         f"mAP_2 {result['mAP_2']:.3f}, mAP_1 {result['mAP_1']:.3f} after {args.steps} steps "
-        "(a CPU smoke schedule: docs/mapgr.md has real ones)"
+        f"of the {DEMO_PRESET} preset (docs/mapgr.md has the paper-size schedule)"
     )
     return 0
 

@@ -9,22 +9,19 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
-from mapdata.mapgr.train import METRICS_NAME
-from tests.mapgr_runs import REPO_ROOT, load_checkpoint, write_tiny_cache
+from mapdata.mapgr.train import CHECKPOINT_NAME, METRICS_NAME
 
-
-@pytest.fixture(scope="module")
-def cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return write_tiny_cache(tmp_path_factory.mktemp("mapgr"))
+REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.mark.slow
-def test_ddp_under_torchrun_on_cpu(cache_dir: Path, tmp_path: Path) -> None:
+def test_ddp_under_torchrun_on_cpu(mapgr_cache: Path, tmp_path: Path) -> None:
     run_dir = tmp_path / "ddp"
     command = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2"]
     command += ["--standalone", "-m", "mapdata.cli.train_mapgr"]
-    command += ["--data", str(cache_dir), "--out", str(run_dir), "--steps", "2"]
+    command += ["--data", str(mapgr_cache), "--out", str(run_dir), "--steps", "2"]
     command += ["--batch-size", "1", "--embed-dims", "32", "--num-queries", "8", "--num-layers"]
     command += ["3", "--grl-hidden", "64", "--threads", "1", "--quiet"]
     result = subprocess.run(
@@ -37,4 +34,4 @@ def test_ddp_under_torchrun_on_cpu(cache_dir: Path, tmp_path: Path) -> None:
     assert result.returncode == 0, result.stderr[-3000:]
     metrics = json.loads((run_dir / METRICS_NAME).read_text())
     assert metrics["world_size"] == 2
-    assert load_checkpoint(run_dir)["step"] == 2
+    assert torch.load(run_dir / CHECKPOINT_NAME, weights_only=True)["step"] == 2

@@ -10,15 +10,16 @@ import torch
 import torch.nn.functional as F
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.optimize import linear_sum_assignment
 
 from mapdata.mapgr.bev import BEVEncoder
 from mapdata.mapgr.config import LossConfig, ModelConfig
 from mapdata.mapgr.decoder import reference_to_grid
 from mapdata.mapgr.grl import weaken_gradient
-from mapdata.mapgr.losses import detection_losses, global_loss, mapgr_loss, match_layer
-from mapdata.mapgr.matcher import hungarian_match, ordering_l1
+from mapdata.mapgr.losses import detection_losses, global_loss, mapgr_loss, match_layers
+from mapdata.mapgr.matcher import Matches, hungarian_match, ordering_l1
 from mapdata.mapgr.model import MapGR, build_model, count_parameters
-from tests.mapgr_batches import synthetic_batch
+from mapdata.synthetic.batches import synthetic_batch
 
 MASK_SHAPE = (40, 20)
 METRES = (60.0, 30.0)
@@ -86,9 +87,10 @@ def test_grg_needs_grl() -> None:
 
 
 def _layer0(model: torch.nn.Module, batch: dict) -> tuple:
+    """The model's output, layer 0's outputs stacked as one layer, and their matches."""
     output = model(batch)
-    matches = match_layer(output.class_logits[0], output.points[0], batch, LossConfig())
-    return output, matches
+    logits, points = output.class_logits[0][None], output.points[0][None]
+    return output, logits, points, match_layers(logits, points, batch, LossConfig())
 
 
 def _per_query_norm(grad: torch.Tensor) -> torch.Tensor:
@@ -98,20 +100,18 @@ def _per_query_norm(grad: torch.Tensor) -> torch.Tensor:
 def test_global_loss_reaches_every_query_point_loss_only_matched() -> None:
     batch = synthetic_batch(batch_size=2)
     model = make_model(small_config())
-    output, matches = _layer0(model, batch)
+    output, logits, points, matches = _layer0(model, batch)
     queries = output.queries[0]
     # GRL: the global loss of layer 0 gives every query of layer 0 a gradient.
     (grad_global,) = torch.autograd.grad(global_loss(output.map_logits[0], batch["mask"]), queries)
     assert bool((_per_query_norm(grad_global) > 0).all())
     # The point loss only reaches the matched queries.
-    losses = detection_losses(
-        output.class_logits[0], output.points[0], batch, matches, LossConfig(), METRES
-    )
-    (grad_points,) = torch.autograd.grad(losses["points"], queries)
+    losses = detection_losses(logits, points, batch, matches, LossConfig(), METRES)
+    (grad_points,) = torch.autograd.grad(losses["points"].sum(), queries)
     norms = _per_query_norm(grad_points)
-    for b, match in enumerate(matches):
+    for b in range(2):
         matched = torch.zeros(8, dtype=torch.bool)
-        matched[match.pred_index] = True
+        matched[matches.of(0, b)] = True
         assert int(matched.sum()) == b + 1
         assert bool((norms[b, matched] > 0).all())
         assert bool((norms[b, ~matched] == 0).all())
@@ -119,15 +119,13 @@ def test_global_loss_reaches_every_query_point_loss_only_matched() -> None:
 
 def test_without_grl_unmatched_queries_get_no_gradient_from_detection_points() -> None:
     batch = synthetic_batch(batch_size=2)
-    output, matches = _layer0(make_model(small_config(grl=False, grg=False)), batch)
-    losses = detection_losses(
-        output.class_logits[0], output.points[0], batch, matches, LossConfig(), METRES
-    )
-    (grad,) = torch.autograd.grad(losses["points"], output.queries[0])
+    output, logits, points, matches = _layer0(make_model(small_config(grl=False, grg=False)), batch)
+    losses = detection_losses(logits, points, batch, matches, LossConfig(), METRES)
+    (grad,) = torch.autograd.grad(losses["points"].sum(), output.queries[0])
     norms = _per_query_norm(grad)
     unmatched = torch.ones(2, 8, dtype=torch.bool)
-    for b, match in enumerate(matches):
-        unmatched[b, match.pred_index] = False
+    for b in range(2):
+        unmatched[b, matches.of(0, b)] = False
     assert bool((norms[unmatched] == 0).all())
     assert int(unmatched.sum()) == 2 * 8 - 3
 
@@ -191,19 +189,36 @@ def test_reference_to_grid_matches_mask_layout() -> None:
     assert corner.tolist() == [-1.0, -1.0]  # front-left corner = row 0, column 0
 
 
+def _match_one(
+    logits: torch.Tensor,
+    predictions: torch.Tensor,
+    gt_classes: torch.Tensor,
+    orderings: torch.Tensor,
+    valid: torch.Tensor,
+) -> Matches:
+    """One layer and one sample: logits [Q, C], points [Q, P, 2], GT [N], [N, O, P, 2]."""
+    return hungarian_match(
+        logits[None, None],
+        predictions[None, None],
+        gt_classes[None],
+        orderings[None],
+        valid[None],
+        torch.ones(1, gt_classes.numel(), dtype=torch.bool),
+        cost_class=2.0,
+        cost_points=5.0,
+    )
+
+
 def test_hungarian_match_uses_best_ordering_and_ignores_padding() -> None:
     line = torch.tensor([[0.1, 0.1], [0.2, 0.2], [0.3, 0.3]])
     orderings = torch.stack([line, line.flip(0), torch.full_like(line, 0.9)])[None]  # [1, 3, 3, 2]
     valid = torch.tensor([[True, True, False]])
     predictions = torch.stack([torch.full_like(line, 0.9), line.flip(0)])  # pred 0 = padded one
-    logits = torch.zeros(2, 3)
-    match = hungarian_match(
-        logits, predictions, torch.tensor([1]), orderings, valid, cost_class=2.0, cost_points=5.0
-    )
-    assert match.pred_index.tolist() == [1]
-    assert match.gt_index.tolist() == [0]
-    assert match.ordering_index.tolist() == [1]
-    cost = ordering_l1(predictions, orderings, valid)
+    match = _match_one(torch.zeros(2, 3), predictions, torch.tensor([1]), orderings, valid)
+    assert match.query.tolist() == [1]
+    assert match.instance.tolist() == [0]
+    assert match.ordering.tolist() == [1]
+    cost = ordering_l1(predictions[None], orderings[None], valid[None])[0]
     assert float(cost[1, 0, 1]) == 0.0
     assert float(cost[1, 0, 0]) == pytest.approx(2 * (0.2 + 0.0 + 0.2))  # summed L1
     assert float(cost[0, 0, 2]) >= 1e8
@@ -215,10 +230,54 @@ def test_hungarian_match_prefers_the_right_class() -> None:
     valid = torch.ones(1, 2, dtype=torch.bool)
     predictions = torch.stack([line, line])
     logits = torch.tensor([[5.0, -5.0, -5.0], [-5.0, -5.0, 5.0]])  # query 1 says "boundary"
-    match = hungarian_match(
-        logits, predictions, torch.tensor([2]), orderings, valid, cost_class=2.0, cost_points=5.0
-    )
-    assert match.pred_index.tolist() == [1]
+    match = _match_one(logits, predictions, torch.tensor([2]), orderings, valid)
+    assert match.query.tolist() == [1]
+
+
+def _reference_match(
+    logits: torch.Tensor, points: torch.Tensor, batch: dict, config: LossConfig
+) -> list[tuple[list[int], list[int], list[int]]]:
+    """One layer, one sample at a time, straight from the definition (valid GT only)."""
+    out = []
+    for b in range(logits.shape[0]):
+        valid = batch["instance_valid"][b]
+        gt_classes = batch["classes"][b][valid]
+        orderings = batch["orderings"][b][valid][..., :2]
+        ordering_valid = batch["ordering_valid"][b][valid]
+        prob = logits[b].sigmoid()
+        neg = 0.75 * prob.pow(2) * -(1 - prob + 1e-8).log()
+        pos = 0.25 * (1 - prob).pow(2) * -(prob + 1e-8).log()
+        class_cost = pos[:, gt_classes] - neg[:, gt_classes]
+        diff = (points[b][:, None, None] - orderings[None]).abs().sum(dim=(-1, -2))
+        diff = diff.masked_fill(~ordering_valid[None], 1e8)
+        point_cost, best = diff.min(-1)
+        cost = config.cost_class * class_cost + config.cost_points * point_cost
+        rows, cols = linear_sum_assignment(cost.numpy())
+        instances = valid.nonzero().flatten()
+        out.append((rows.tolist(), instances[cols].tolist(), best[rows, cols].tolist()))
+    return out
+
+
+def test_batched_matching_of_all_layers_equals_one_by_one() -> None:
+    batch = synthetic_batch(batch_size=3, max_instances=3)
+    output = make_model(small_config())(batch)
+    logits, points = torch.stack(output.class_logits).detach(), torch.stack(output.points).detach()
+    matches = match_layers(logits, points, batch, LossConfig())
+    assert matches.per_layer == (6, 6, 6)  # samples hold 1, 2 and 3 instances
+    for layer in range(3):
+        expected = _reference_match(logits[layer], points[layer], batch, LossConfig())
+        for b, (queries, instances, orderings) in enumerate(expected):
+            keep = (matches.layer == layer) & (matches.sample == b)
+            order = matches.query[keep].argsort()
+            assert matches.query[keep][order].tolist() == sorted(queries)
+            by_query = dict(zip(queries, zip(instances, orderings, strict=True), strict=True))
+            got = zip(
+                matches.query[keep][order].tolist(),
+                matches.instance[keep][order].tolist(),
+                matches.ordering[keep][order].tolist(),
+                strict=True,
+            )
+            assert {q: (n, o) for q, n, o in got} == by_query
 
 
 def test_grl_without_grg_is_skipped_at_inference() -> None:

@@ -2,34 +2,28 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pyarrow.parquet as pq
 import pytest
 
 from mapdata.mapgr.degrade import DegradeConfig
 from mapdata.mapgr.train import train
-from tests.mapgr_runs import TINY_MODEL, tiny_run, write_tiny_cache
-
-
-@pytest.fixture(scope="module")
-def cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return write_tiny_cache(tmp_path_factory.mktemp("mapgr"))
 
 
 @pytest.mark.slow
-def test_overfits_four_samples(cache_dir: Path, tmp_path: Path) -> None:
+def test_overfits_four_samples(mapgr_cache: Path, tmp_path: Path, tiny_run: Any) -> None:
     """Loss falls >= 10x and mAP_2 on the training samples reaches 0.9 (clean mask input)."""
     run = tiny_run(
-        cache_dir,
+        mapgr_cache,
         tmp_path / "overfit",
-        val_data=str(cache_dir),
+        val_data=str(mapgr_cache),
         steps=200,
         batch_size=4,
         warmup_steps=10,
         log_every=25,
-        model=replace(TINY_MODEL, dropout=0.0, num_layers=2, global_layers=1),
+        model={"dropout": 0.0, "num_layers": 2, "global_layers": 1},
         degrade=DegradeConfig.none(),
     )
     result = train(run)

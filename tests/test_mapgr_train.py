@@ -8,6 +8,7 @@ import subprocess
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pyarrow.parquet as pq
 import pytest
@@ -16,23 +17,33 @@ import torch
 from mapdata.cli import train_mapgr
 from mapdata.errors import InputError
 from mapdata.mapgr.data import CacheData
-from mapdata.mapgr.train import METRICS_NAME, train
-from tests.mapgr_runs import (
-    REPO_ROOT,
-    assert_same_state,
-    load_checkpoint,
-    tiny_run,
-    write_tiny_cache,
-)
+from mapdata.mapgr.train import CHECKPOINT_NAME, METRICS_NAME, train
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.fixture(scope="module")
-def cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return write_tiny_cache(tmp_path_factory.mktemp("mapgr"))
+@pytest.fixture
+def cache_dir(mapgr_cache: Path) -> Path:
+    return mapgr_cache
+
+
+def load_checkpoint(run_dir: Path) -> dict:
+    return torch.load(run_dir / CHECKPOINT_NAME, weights_only=True)
+
+
+def assert_same_state(left: dict, right: dict) -> None:
+    assert left.keys() == right.keys()
+    for key in left:
+        if isinstance(left[key], torch.Tensor):
+            assert torch.equal(left[key], right[key]), key
+        elif isinstance(left[key], dict):
+            assert_same_state(left[key], right[key])
+        else:
+            assert left[key] == right[key], key
 
 
 @pytest.mark.slow
-def test_resume_continues_bit_exactly(cache_dir: Path, tmp_path: Path) -> None:
+def test_resume_continues_bit_exactly(cache_dir: Path, tmp_path: Path, tiny_run: Any) -> None:
     """Dropout and mask degradation on: the RNG state and the sampler position must resume."""
     straight = train(tiny_run(cache_dir, tmp_path / "straight", steps=4))
     interrupted = tiny_run(cache_dir, tmp_path / "resumed", steps=4, stop_at=2)
@@ -54,7 +65,7 @@ def test_resume_continues_bit_exactly(cache_dir: Path, tmp_path: Path) -> None:
     assert len(losses[0]) == 4
 
 
-def test_resume_refuses_other_settings(cache_dir: Path, tmp_path: Path) -> None:
+def test_resume_refuses_other_settings(cache_dir: Path, tmp_path: Path, tiny_run: Any) -> None:
     run = tiny_run(cache_dir, tmp_path / "run", steps=4, stop_at=2)
     train(run)
     with pytest.raises(InputError, match="lr"):
@@ -63,7 +74,9 @@ def test_resume_refuses_other_settings(cache_dir: Path, tmp_path: Path) -> None:
         train(replace(run, out=str(tmp_path / "empty")), resume=True)
 
 
-def test_same_seed_same_weights_other_seed_differs(cache_dir: Path, tmp_path: Path) -> None:
+def test_same_seed_same_weights_other_seed_differs(
+    cache_dir: Path, tmp_path: Path, tiny_run
+) -> None:
     runs = {
         name: tiny_run(cache_dir, tmp_path / name, steps=2, seed=seed)
         for name, seed in (("a", 0), ("b", 0), ("c", 1))
@@ -97,7 +110,9 @@ def test_cli_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str
 
 
 @pytest.mark.slow
-def test_cli_trains_validates_and_writes_metrics(cache_dir: Path, tmp_path: Path) -> None:
+def test_cli_trains_validates_and_writes_metrics(
+    cache_dir: Path, tmp_path: Path, tiny_run: Any
+) -> None:
     run_dir = tmp_path / "run"
     args = ["--data", str(cache_dir), "--val-data", str(cache_dir), "--out", str(run_dir)]
     args += ["--steps", "2", "--batch-size", "2", "--embed-dims", "32", "--num-queries", "8"]

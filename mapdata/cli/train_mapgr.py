@@ -1,7 +1,9 @@
 """train_mapgr: train the minimal MapGR model on a cache (thin CLI over mapdata.mapgr.train).
 
-Example: train_mapgr --data cache/av2-train --val-data cache/av2-val --out runs/a --steps 2000
+Example: train_mapgr --data cache/av2-train --val-data cache/av2-val --out runs/a --preset cpu-small
 Under torchrun (`torchrun --nproc-per-node 2 -m mapdata.cli.train_mapgr ...`) it runs DDP.
+Exit codes: 0 done, 1 training or validation failed (the last checkpoint is kept),
+2 bad arguments or bad input.
 """
 
 from __future__ import annotations
@@ -9,75 +11,135 @@ from __future__ import annotations
 import argparse
 import sys
 from dataclasses import replace
+from typing import Any
 
 from mapdata.errors import MapDataError
 from mapdata.mapgr.config import ModelConfig
 from mapdata.mapgr.degrade import DegradeConfig
-from mapdata.mapgr.train import TrainConfig, TrainingFailed, train
+from mapdata.mapgr.presets import PRESETS, Preset
+from mapdata.mapgr.train import TrainConfig, TrainingFailed, ValidationFailed, train
+
+DEFAULT_PRESET = "paper"
+# Options whose default comes from --preset: (flag's dest, where the preset keeps it).
+_SCHEDULE = ("steps", "batch_size", "lr", "warmup_steps")
+_MODEL = ("embed_dims", "num_queries", "num_layers", "global_layers", "grl_hidden")
+
+
+def _preset_value(preset: Preset, name: str) -> Any:
+    return getattr(preset, name) if name in _SCHEDULE else getattr(preset.model, name)
+
+
+def _preset_help(text: str, name: str) -> str:
+    values = ", ".join(f"{key} {_preset_value(p, name)}" for key, p in PRESETS.items())
+    return f"{text} (default: from --preset: {values})"
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="train_mapgr", description=__doc__.splitlines()[0])
-    parser.add_argument("--data", required=True, help="training cache directory")
-    parser.add_argument("--val-data", help="validation cache directory (predictions + mAP)")
-    parser.add_argument(
-        "--val-interval", type=int, default=1, help="validate on every k-th frame per scene"
+    defaults = TrainConfig(data="", out="")
+    parser = argparse.ArgumentParser(
+        prog="train_mapgr",
+        description=__doc__.split("\n\n")[0],
+        epilog="Presets: " + "; ".join(f"{name}: {p.description}" for name, p in PRESETS.items()),
     )
-    parser.add_argument("--out", required=True, help="run directory (checkpoint, metrics, preds)")
-    parser.add_argument("--steps", type=int, default=1000)
-    parser.add_argument("--batch-size", type=int, default=4, help="per process")
-    parser.add_argument("--lr", type=float, default=6e-4)
-    parser.add_argument("--weight-decay", type=float, default=0.01)
-    parser.add_argument("--warmup-steps", type=int, default=50)
-    parser.add_argument("--grad-clip", type=float, default=35.0)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--val-every", type=int, default=0, help="0: only at the end")
-    parser.add_argument("--checkpoint-every", type=int, default=0, help="0: with validation")
-    parser.add_argument("--log-every", type=int, default=10)
-    parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
-    parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: default)")
-    parser.add_argument("--amp", action="store_true", help="bfloat16 autocast (CUDA only)")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
-    parser.add_argument("--no-grl", action="store_true", help="baseline: no GRL (and no GRG)")
-    parser.add_argument("--no-grg", action="store_true", help="GRL without GRG")
-    parser.add_argument("--no-degrade", action="store_true", help="feed the clean cached mask")
-    parser.add_argument("--embed-dims", type=int, default=256)
-    parser.add_argument("--num-queries", type=int, default=50)
-    parser.add_argument("--num-layers", type=int, default=6)
-    parser.add_argument("--global-layers", type=int, default=2, help="layers with GRL/GRG")
-    parser.add_argument("--grl-hidden", type=int, default=2048)
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add = parser.add_argument
+    add("--data", required=True, help="training cache directory (required)")
+    add("--val-data", help="validation cache directory: predictions + mAP (default: none)")
+    add(
+        "--val-interval",
+        type=int,
+        default=defaults.val_interval,
+        help="validate on every k-th frame per scene (default: %(default)s, every frame)",
+    )
+    add("--out", required=True, help="run directory: checkpoint, metrics, predictions (required)")
+    add(
+        "--preset",
+        choices=sorted(PRESETS),
+        default=DEFAULT_PRESET,
+        help="model size and schedule defaults (default: %(default)s)",
+    )
+    add("--steps", type=int, help=_preset_help("training steps", "steps"))
+    add("--batch-size", type=int, help=_preset_help("samples per step and process", "batch_size"))
+    add("--lr", type=float, help=_preset_help("AdamW peak learning rate", "lr"))
+    add(
+        "--weight-decay",
+        type=float,
+        default=defaults.weight_decay,
+        help="AdamW weight decay (default: %(default)s)",
+    )
+    add("--warmup-steps", type=int, help=_preset_help("linear warm-up steps", "warmup_steps"))
+    add(
+        "--grad-clip",
+        type=float,
+        default=defaults.grad_clip,
+        help="clip the gradient norm to this; 0: no clipping (default: %(default)s)",
+    )
+    add("--seed", type=int, default=defaults.seed, help="seed of everything (default: %(default)s)")
+    add(
+        "--val-every",
+        type=int,
+        default=defaults.val_every,
+        help="validate every N steps; 0: only at the end (default: %(default)s)",
+    )
+    add(
+        "--checkpoint-every",
+        type=int,
+        default=defaults.checkpoint_every,
+        help="checkpoint every N steps; 0: with each validation and at the end "
+        "(default: %(default)s)",
+    )
+    add(
+        "--log-every",
+        type=int,
+        default=defaults.log_every,
+        help="log the loss to metrics.json every N steps (default: %(default)s)",
+    )
+    add("--device", choices=("cpu", "cuda"), default="cpu", help="where to train (default: cpu)")
+    add(
+        "--threads",
+        type=int,
+        default=defaults.threads,
+        help="torch CPU threads; 0: torch's default, one per core (default: %(default)s)",
+    )
+    add("--amp", action="store_true", help="bfloat16 autocast, CUDA only (default: off)")
+    add("--resume", action="store_true", help="continue from OUT/checkpoint.pt (default: off)")
+    add(
+        "--overwrite",
+        action="store_true",
+        help="start a new run in an OUT that holds one, removing its checkpoint, metrics and "
+        "predictions (default: off, such an OUT is refused)",
+    )
+    add("--no-grl", action="store_true", help="the baseline: no GRL and no GRG (default: off)")
+    add("--no-grg", action="store_true", help="GRL without GRG (default: off)")
+    add("--no-degrade", action="store_true", help="feed the clean cached mask (default: off)")
+    add("--embed-dims", type=int, help=_preset_help("query and BEV channels", "embed_dims"))
+    add("--num-queries", type=int, help=_preset_help("instance queries", "num_queries"))
+    add("--num-layers", type=int, help=_preset_help("decoder layers", "num_layers"))
+    add("--global-layers", type=int, help=_preset_help("layers with GRL/GRG", "global_layers"))
+    add("--grl-hidden", type=int, help=_preset_help("hidden width of GRL's MLP", "grl_hidden"))
+    add("--quiet", action="store_true", help="no progress bars (default: off)")
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    if args.steps < 1 or args.batch_size < 1:
-        print("train_mapgr: --steps and --batch-size must be >= 1", file=sys.stderr)
-        return 2
-    try:
-        model = ModelConfig(
-            embed_dims=args.embed_dims,
-            num_queries=args.num_queries,
-            num_layers=args.num_layers,
-            global_layers=args.global_layers,
-            grl_hidden=args.grl_hidden,
-            grl=not args.no_grl,
-            grg=not (args.no_grl or args.no_grg),
-        )
-    except ValueError as error:
-        print(f"train_mapgr: {error}", file=sys.stderr)
-        return 2
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """The run's TrainConfig: the preset's values where an option was not given."""
+    preset = PRESETS[args.preset]
+    given = {name: getattr(args, name) for name in (*_SCHEDULE, *_MODEL)}
+    value = {
+        name: _preset_value(preset, name) if given[name] is None else given[name] for name in given
+    }
+    model = replace(
+        preset.model,
+        **{name: value[name] for name in _MODEL},
+        grl=preset.model.grl and not args.no_grl,
+        grg=preset.model.grg and not (args.no_grl or args.no_grg),
+    )
     config = TrainConfig(
         data=args.data,
         out=args.out,
         val_data=args.val_data,
         val_interval=args.val_interval,
-        steps=args.steps,
-        batch_size=args.batch_size,
-        lr=args.lr,
+        **{name: value[name] for name in _SCHEDULE},
         weight_decay=args.weight_decay,
-        warmup_steps=args.warmup_steps,
         grad_clip=args.grad_clip,
         seed=args.seed,
         val_every=args.val_every,
@@ -91,13 +153,36 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.no_degrade:
         config = replace(config, degrade=DegradeConfig.none())
+    return config
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.resume and args.overwrite:
+        print("train_mapgr: --resume and --overwrite exclude each other", file=sys.stderr)
+        return 2
     try:
-        result = train(config, resume=args.resume)
+        config = config_from_args(args)
+    except ValueError as error:
+        print(f"train_mapgr: {error}", file=sys.stderr)
+        return 2
+    model: ModelConfig = config.model
+    print(
+        f"train_mapgr: preset {args.preset}: {model.embed_dims}-d, {model.num_queries} queries, "
+        f"{model.num_layers} layers, {config.steps} steps of batch {config.batch_size}, "
+        f"lr {config.lr:g}",
+        file=sys.stderr,
+    )
+    try:
+        result = train(config, resume=args.resume, overwrite=args.overwrite)
     except (MapDataError, ValueError) as error:
         print(f"train_mapgr: {error}", file=sys.stderr)
         return 2
     except TrainingFailed as error:
         print(f"train_mapgr: training failed: {error}", file=sys.stderr)
+        return 1
+    except ValidationFailed as error:
+        print(f"train_mapgr: {error}", file=sys.stderr)
         return 1
     summary = (
         f"train_mapgr: {result.steps} steps, loss {result.final_loss:.4f}, "

@@ -40,6 +40,27 @@ class ModelConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "grl_map_size", tuple(self.grl_map_size))
         object.__setattr__(self, "grg_pool_size", tuple(self.grg_pool_size))
+        positive = (
+            "num_classes",
+            "num_points",
+            "embed_dims",
+            "num_queries",
+            "num_layers",
+            "num_heads",
+            "ffn_dims",
+            "num_sampling_points",
+            "encoder_channels",
+            "grl_hidden",
+            "grl_cnn_channels",
+            "grg_embed_dims",
+        )
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise ValueError(f"ModelConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if min(*self.grl_map_size, *self.grg_pool_size) < 1:
+            raise ValueError("ModelConfig: grl_map_size and grg_pool_size must be >= 1")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"ModelConfig.dropout must be in [0, 1), got {self.dropout}")
         if self.grg and not self.grl:
             raise ValueError("ModelConfig: grg needs grl (GRG reads the map GRL predicts)")
         if not 0 <= self.global_layers < self.num_layers:

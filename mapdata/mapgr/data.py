@@ -6,6 +6,7 @@ so the training loop reads only what it needs: batches, the ROI, the mask shape.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -53,6 +54,14 @@ class CacheData:
 
     def __len__(self) -> int:
         return len(self.dataset)
+
+    def fingerprint(self) -> str:
+        """What a checkpoint remembers of its training data: a digest of the GT config and
+        the sample ids (the same cache copied elsewhere keeps it, another cache does not)."""
+        digest = hashlib.sha256(self.config.config_hash.encode())
+        for sample_id in self.dataset.cache.sample_ids:
+            digest.update(b"\0" + sample_id.encode())
+        return digest.hexdigest()[:16]
 
     def sample(self, index: int) -> MapSample:
         return self.dataset[index]

@@ -72,6 +72,12 @@ def _randn(generator: torch.Generator, shape: torch.Size, like: torch.Tensor) ->
     return torch.randn(shape, generator=generator).to(device=like.device, dtype=like.dtype)
 
 
+# Instance dropout clears the pixels within this many pixels (Chebyshev) of the polyline.
+_DROP_RADIUS_PX = 2
+# Polylines are sampled this densely (pixels) to find the pixels they cross.
+_DROP_SAMPLE_PX = 0.5
+
+
 def _drop_instances(
     mask: torch.Tensor,
     classes: torch.Tensor,
@@ -79,35 +85,39 @@ def _drop_instances(
     probability: float,
     generator: torch.Generator,
 ) -> torch.Tensor:
-    """Clear the pixels of a random subset of instances (within 2 px of their polyline)."""
+    """Clear the pixels of a random subset of instances, all of the batch in one pass: each
+    dropped polyline is sampled every half pixel, the pixels it crosses are marked in its
+    (sample, channel) plane and grown by 2 px (a 5 x 5 max-pool), and those pixels cleared."""
     batch, channels, height, width = mask.shape
     dropped = (_rand(generator, classes.shape, points) < probability) & (classes >= 0)
     if not bool(dropped.any()):
         return mask
-    rows = torch.arange(height, device=mask.device, dtype=points.dtype) + 0.5
-    cols = torch.arange(width, device=mask.device, dtype=points.dtype) + 0.5
-    pixel_v, pixel_u = torch.meshgrid(rows, cols, indexing="ij")
-    pixels = torch.stack([pixel_u.reshape(-1), pixel_v.reshape(-1)], dim=-1)  # [HW, 2] (u, v)
-    erase = torch.zeros(batch, channels, height * width, dtype=torch.bool, device=mask.device)
-    for b, n in dropped.nonzero().tolist():
-        line = points[b, n, :, :2]
-        # GT frame (x forward, y left) normalized -> pixel (u = column, v = row).
-        uv = torch.stack([(1.0 - line[:, 1]) * width, (1.0 - line[:, 0]) * height], dim=-1)
-        channel = int(classes[b, n]) if channels > 1 else 0
-        erase[b, channel] |= _distance_to_polyline(pixels, uv) <= 2.0
-    cleared = mask.reshape(batch, channels, height * width).masked_fill(erase, 0.0)
+    sample_index, instance_index = dropped.nonzero(as_tuple=True)
+    lines = points[sample_index, instance_index, :, :2]  # [K, P, 2]
+    # GT frame (x forward, y left) normalized -> pixel (u = column, v = row).
+    uv = torch.stack([(1.0 - lines[..., 1]) * width, (1.0 - lines[..., 0]) * height], dim=-1)
+    dense = _densify(uv, _DROP_SAMPLE_PX)  # [K, S, 2]
+    columns = dense[..., 0].floor().long()
+    rows = dense[..., 1].floor().long()
+    inside = (columns >= 0) & (columns < width) & (rows >= 0) & (rows < height)
+    channel = classes[sample_index, instance_index] if channels > 1 else 0 * sample_index
+    plane = (sample_index * channels + channel)[:, None].expand_as(rows)
+    hits = torch.zeros(batch * channels, height, width, device=mask.device, dtype=mask.dtype)
+    hits[plane[inside], rows[inside], columns[inside]] = 1.0
+    size = 2 * _DROP_RADIUS_PX + 1
+    near = F.max_pool2d(hits[:, None], size, stride=1, padding=_DROP_RADIUS_PX)[:, 0] > 0
+    cleared = mask.reshape(batch * channels, height, width).masked_fill(near, 0.0)
     return cleared.reshape(batch, channels, height, width)
 
 
-def _distance_to_polyline(pixels: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
-    """Distance of each pixel [M, 2] to the polyline through vertices [K, 2]."""
-    start, end = vertices[:-1], vertices[1:]
-    edge = end - start  # [S, 2]
-    length_sq = (edge * edge).sum(-1).clamp_min(1e-12)
-    rel = pixels[:, None, :] - start[None]  # [M, S, 2]
-    t = ((rel * edge[None]).sum(-1) / length_sq).clamp(0.0, 1.0)
-    nearest = start[None] + t[..., None] * edge[None]
-    return (pixels[:, None, :] - nearest).norm(dim=-1).min(dim=1).values
+def _densify(vertices: torch.Tensor, spacing: float) -> torch.Tensor:
+    """Points along each polyline [K, V, 2] at most `spacing` apart (the same count for all)."""
+    start, end = vertices[:, :-1], vertices[:, 1:]  # [K, V-1, 2]
+    longest = float((end - start).norm(dim=-1).max()) if start.numel() else 0.0
+    steps = max(1, math.ceil(longest / spacing))
+    t = torch.linspace(0.0, 1.0, steps + 1, device=vertices.device, dtype=vertices.dtype)
+    along = start[:, :, None] + t[None, None, :, None] * (end - start)[:, :, None]
+    return along.reshape(vertices.shape[0], -1, 2)
 
 
 def _jitter_pose(

@@ -22,7 +22,7 @@ class GlobalRepresentationGuidance(nn.Module):
     def __init__(
         self,
         embed_dims: int,
-        num_classes: int,
+        map_channels: int,
         pool_size: tuple[int, int] = (25, 13),
         global_dims: int = 256,
         grad_weakening: float = 0.8,
@@ -30,7 +30,7 @@ class GlobalRepresentationGuidance(nn.Module):
         super().__init__()
         self.pool_size = tuple(pool_size)
         self.grad_weakening = grad_weakening
-        flat = num_classes * self.pool_size[0] * self.pool_size[1]
+        flat = map_channels * self.pool_size[0] * self.pool_size[1]
         self.embed_map = nn.Sequential(
             nn.Linear(flat, global_dims), nn.ReLU(), nn.Linear(global_dims, global_dims)
         )

@@ -27,7 +27,7 @@ class GlobalRepresentationLearning(nn.Module):
         self,
         embed_dims: int,
         num_queries: int,
-        num_classes: int,
+        map_channels: int,
         mask_shape: tuple[int, int],
         map_size: tuple[int, int] = (50, 25),
         hidden_dims: int = 2048,
@@ -47,7 +47,7 @@ class GlobalRepresentationLearning(nn.Module):
             nn.ReLU(),
             nn.Conv2d(cnn_channels, cnn_channels, 3, padding=1),
             nn.ReLU(),
-            nn.Conv2d(cnn_channels, num_classes, 1),
+            nn.Conv2d(cnn_channels, map_channels, 1),
         )
 
     def forward(self, query: torch.Tensor) -> torch.Tensor:

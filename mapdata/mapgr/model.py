@@ -34,12 +34,21 @@ class MapGROutput:
 
 
 class MapGR(nn.Module):
-    """The whole model; `encoder` is any `BEVEncoder` giving config.embed_dims channels."""
+    """The whole model; `encoder` is any `BEVEncoder` giving config.embed_dims channels.
+
+    GRL predicts (and GRG reads) a map of `mask_channels` channels, those of the cached mask
+    it is supervised with: one per class, or 1 for a `--merged-mask` cache.
+    """
 
     def __init__(
-        self, config: ModelConfig, encoder: BEVEncoder, mask_shape: tuple[int, int]
+        self,
+        config: ModelConfig,
+        encoder: BEVEncoder,
+        mask_shape: tuple[int, int],
+        mask_channels: int | None = None,
     ) -> None:
         super().__init__()
+        map_channels = config.num_classes if mask_channels is None else mask_channels
         if encoder.embed_dims != config.embed_dims:
             raise ValueError(
                 f"MapGR: encoder gives {encoder.embed_dims} channels, "
@@ -65,7 +74,7 @@ class MapGR(nn.Module):
             GlobalRepresentationLearning(
                 dims,
                 config.num_queries,
-                config.num_classes,
+                map_channels,
                 mask_shape,
                 map_size=config.grl_map_size,
                 hidden_dims=config.grl_hidden,
@@ -77,7 +86,7 @@ class MapGR(nn.Module):
         self.grg = nn.ModuleList(
             GlobalRepresentationGuidance(
                 dims,
-                config.num_classes,
+                map_channels,
                 pool_size=config.grg_pool_size,
                 global_dims=config.grg_embed_dims,
                 grad_weakening=config.grad_weakening,
@@ -91,10 +100,9 @@ class MapGR(nn.Module):
         dims = self.config.embed_dims
         # Hierarchical queries: instance + point embeddings, split into (position, content).
         embedding = self.instance_embedding.weight[:, None, :] + self.point_embedding.weight[None]
-        query_pos, query = embedding.split(dims, dim=-1)
-        query_pos = query_pos.expand(batch_size, -1, -1, -1)
+        query_pos, query = embedding.split(dims, dim=-1)  # [Q, P, D] each, for every sample
         query = query.expand(batch_size, -1, -1, -1)
-        reference = torch.sigmoid(self.initial_reference(query_pos))
+        reference = torch.sigmoid(self.initial_reference(query_pos)).expand(batch_size, -1, -1, -1)
         out = MapGROutput([], [], [], [])
         for index, (layer, heads) in enumerate(zip(self.layers, self.heads, strict=True)):
             query = layer(query, query_pos, reference, bev)
@@ -113,7 +121,7 @@ class MapGR(nn.Module):
 
 
 def build_model(config: ModelConfig, mask_shape: tuple[int, int], in_channels: int) -> MapGR:
-    """MapGR over the default raster BEV encoder (degraded cached mask)."""
+    """MapGR over the default raster BEV encoder (degraded cached mask of `in_channels`)."""
     encoder = RasterBEVEncoder(
         in_channels,
         mask_shape,
@@ -121,7 +129,7 @@ def build_model(config: ModelConfig, mask_shape: tuple[int, int], in_channels: i
         stride=config.bev_stride,
         hidden_channels=config.encoder_channels,
     )
-    return MapGR(config, encoder, mask_shape)
+    return MapGR(config, encoder, mask_shape, mask_channels=in_channels)
 
 
 def count_parameters(module: nn.Module) -> int:

@@ -10,25 +10,39 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import statistics
 import time
-from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-import torch.distributed as dist
 from torch import nn
 from tqdm import tqdm
 
 from mapdata.errors import InputError
 from mapdata.mapgr.bev import DEGRADED_MASK_KEY
+from mapdata.mapgr.checkpoint import (
+    CHECKPOINT_NAME,
+    METRICS_NAME,
+    PREDICTIONS_DIR,
+    check_resume,
+    load_checkpoint,
+    prepare_run_dir,
+    save_checkpoint,
+    write_json,
+)
 from mapdata.mapgr.config import LossConfig, ModelConfig
 from mapdata.mapgr.data import CacheData
 from mapdata.mapgr.degrade import DegradeConfig, degrade_masks
+from mapdata.mapgr.distributed import (
+    autocast,
+    barrier,
+    batch_to_device,
+    init_distributed,
+    run_device,
+)
 from mapdata.mapgr.losses import mapgr_loss
 from mapdata.mapgr.model import MapGR, MapGROutput, build_model, count_parameters
 from mapdata.mapgr.predict import SamplePrediction, decode_predictions
@@ -36,8 +50,7 @@ from mapdata.mapgr.sampler import StepSampler
 from mapdata.mapgr.schedule import WarmupCosine
 from mapdata.mapgr.validate import evaluate_predictions, save_predictions
 
-CHECKPOINT_NAME = "checkpoint.pt"
-METRICS_NAME = "metrics.json"
+__all__ = ["CHECKPOINT_NAME", "METRICS_NAME", "TrainConfig", "TrainResult", "train"]
 # Seed-stream tags of the degradation generator (training steps vs validation batches).
 _TRAIN_STREAM, _VAL_STREAM = 0, 1
 
@@ -71,6 +84,29 @@ class TrainConfig:
     loss: LossConfig = field(default_factory=LossConfig)
     degrade: DegradeConfig = field(default_factory=DegradeConfig)
 
+    def __post_init__(self) -> None:
+        at_least = {
+            "steps": 1,
+            "batch_size": 1,
+            "log_every": 1,
+            "val_interval": 1,
+            "max_predictions": 1,
+            "warmup_steps": 0,
+            "val_every": 0,
+            "checkpoint_every": 0,
+            "threads": 0,
+            "stop_at": 0,
+        }
+        for name, minimum in at_least.items():
+            if getattr(self, name) < minimum:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= {minimum}")
+        if not self.lr > 0 or not math.isfinite(self.lr):
+            raise ValueError(f"--lr must be a positive number, got {self.lr}")
+        if not self.grad_clip >= 0:  # also refuses NaN
+            raise ValueError(f"--grad-clip must be >= 0 (0: no clipping), got {self.grad_clip}")
+        if self.weight_decay < 0:
+            raise ValueError(f"--weight-decay must be >= 0, got {self.weight_decay}")
+
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
         data["model"] = self.model.to_dict()
@@ -79,6 +115,10 @@ class TrainConfig:
 
 class TrainingFailed(RuntimeError):
     """Training could not go on (a non-finite loss); the last checkpoint is kept."""
+
+
+class ValidationFailed(RuntimeError):
+    """Validation raised; the checkpoint of the same step was written before it and is kept."""
 
 
 @dataclass
@@ -91,50 +131,6 @@ class TrainResult:
     seconds_per_step: float
     parameters: int
     validation: list[dict[str, Any]]
-
-
-@dataclass(frozen=True)
-class _Distributed:
-    rank: int
-    world_size: int
-    local_rank: int
-
-    @property
-    def is_main(self) -> bool:
-        return self.rank == 0
-
-
-def _init_distributed(device: str) -> _Distributed:
-    """Join the torchrun process group when WORLD_SIZE > 1 (gloo on CPU, nccl on CUDA)."""
-    world_size = int(os.environ.get("WORLD_SIZE", "1"))
-    if world_size <= 1:
-        return _Distributed(0, 1, 0)
-    if not dist.is_initialized():
-        dist.init_process_group(backend="nccl" if device == "cuda" else "gloo")
-    return _Distributed(dist.get_rank(), world_size, int(os.environ.get("LOCAL_RANK", "0")))
-
-
-def _device(config: TrainConfig, context: _Distributed) -> torch.device:
-    if config.device == "cuda":
-        if not torch.cuda.is_available():
-            raise ValueError("--device cuda: no CUDA device is available")
-        torch.cuda.set_device(context.local_rank)
-        return torch.device("cuda", context.local_rank)
-    if config.device != "cpu":
-        raise ValueError(f"device must be cpu or cuda, got {config.device!r}")
-    return torch.device("cpu")
-
-
-def batch_to_device(batch: Mapping[str, Any], device: torch.device) -> dict[str, Any]:
-    """Tensors of a collated batch on `device`; the uint8 mask becomes float32 there (it is
-    copied as uint8, a quarter of the bytes)."""
-    moved = {
-        key: value.to(device, non_blocking=True) if isinstance(value, torch.Tensor) else value
-        for key, value in batch.items()
-    }
-    if "mask" in moved:
-        moved["mask"] = moved["mask"].float()
-    return moved
 
 
 def _generator(seed: int, stream: int, index: int, rank: int) -> torch.Generator:
@@ -170,12 +166,13 @@ def predict_dataset(
     was_training = model.training
     model.eval()
     predictions: list[SamplePrediction] = []
-    for start in range(0, len(data), config.batch_size):
+    starts = range(0, len(data), config.batch_size)
+    for start in tqdm(starts, desc="validating", unit="batch", disable=not config.progress):
         indices = list(range(start, min(start + config.batch_size, len(data))))
         batch = batch_to_device(data.batch(indices), device)
         generator = _generator(config.seed, _VAL_STREAM, start, 0)
         batch = add_degraded_mask(batch, data.roi, config.degrade, generator)
-        with _autocast(config, device):
+        with autocast(config.amp, device):
             output = model(batch)
         predictions += decode_predictions(
             output, batch["sample_id"], data.roi, config.max_predictions
@@ -184,99 +181,50 @@ def predict_dataset(
     return predictions
 
 
-def _autocast(config: TrainConfig, device: torch.device) -> torch.autocast:
-    return torch.autocast(
-        device_type=device.type, dtype=torch.bfloat16, enabled=config.amp and device.type == "cuda"
-    )
-
-
-# What must not change between a run and its resumption (the rest, e.g. --val-every, may).
-_RESUME_KEYS = (
-    "steps",
-    "batch_size",
-    "lr",
-    "weight_decay",
-    "warmup_steps",
-    "min_lr_ratio",
-    "grad_clip",
-    "seed",
-    "model",
-    "loss",
-    "degrade",
-)
-
-
-def _check_resume(saved: dict[str, Any], config: TrainConfig) -> None:
-    current = json.loads(json.dumps(config.to_dict()))
-    for key in _RESUME_KEYS:
-        if saved[key] != current[key]:
-            raise InputError(
-                Path(config.out) / CHECKPOINT_NAME,
-                key,
-                f"the checkpoint was made with {key} = {saved[key]}, this run asks for "
-                f"{current[key]}; resume with the same settings",
-            )
-
-
-def _save_checkpoint(
-    path: Path,
-    step: int,
-    model: MapGR,
-    optimizer: torch.optim.Optimizer,
-    scheduler: torch.optim.lr_scheduler.LRScheduler,
-    config: TrainConfig,
-) -> None:
-    state = {
-        "step": step,
-        "model": model.state_dict(),
-        "optimizer": optimizer.state_dict(),
-        "scheduler": scheduler.state_dict(),
-        "torch_rng": torch.get_rng_state(),
-        "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
-        "sampler": {"seed": config.seed, "position": step},
-        "config": json.loads(json.dumps(config.to_dict())),
-    }
-    tmp = path.with_suffix(".tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
-
-
-def _write_json(path: Path, data: Mapping[str, Any]) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True))
-    os.replace(tmp, path)
-
-
-def train(config: TrainConfig, resume: bool = False) -> TrainResult:
+def train(config: TrainConfig, resume: bool = False, overwrite: bool = False) -> TrainResult:
     """Run (or, with resume, continue) a training run; writes into config.out.
+
+    A config.out that holds a run already is refused unless `resume` or `overwrite`.
 
     `config.threads` > 0 sets torch's CPU threads for the run (1 is much faster than 2 on a
     loaded machine); the thread count and the deterministic-algorithms flag are restored after.
     """
     threads = torch.get_num_threads()
     deterministic = torch.are_deterministic_algorithms_enabled()
+    fill_memory = torch.utils.deterministic.fill_uninitialized_memory
     try:
         if config.threads > 0:
             torch.set_num_threads(config.threads)
-        return _train(config, resume)
+        # Deterministic mode would also NaN-fill every new tensor (a debugging aid, not part
+        # of the determinism): thousands of fills per step.
+        torch.utils.deterministic.fill_uninitialized_memory = False
+        return _train(config, resume, overwrite)
     finally:
         torch.set_num_threads(threads)
         torch.use_deterministic_algorithms(deterministic)
+        torch.utils.deterministic.fill_uninitialized_memory = fill_memory
 
 
-def _train(config: TrainConfig, resume: bool) -> TrainResult:
-    context = _init_distributed(config.device)
-    device = _device(config, context)
+def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
+    context = init_distributed(config.device)
+    device = run_device(config.device, context)
     if device.type == "cpu":
         torch.use_deterministic_algorithms(True)
     out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
+    # Everything that can be checked is checked before step 1: the run directory, both caches.
     train_data = CacheData(config.data)
+    train_data.batch([0])
+    val_data = CacheData(config.val_data, config.val_interval) if config.val_data else None
+    if val_data is not None:
+        if val_data.config.config_hash != train_data.config.config_hash:
+            raise InputError(config.val_data, None, "validation cache has another GT config")
+        val_data.batch([0])
+    if context.is_main:
+        prepare_run_dir(out, resume, overwrite)
+    barrier(context)
     # The model predicts as many points as the cache holds per instance.
     config = replace(config, model=replace(config.model, num_points=train_data.num_points))
-    val_data = CacheData(config.val_data, config.val_interval) if config.val_data else None
-    if val_data is not None and val_data.config.config_hash != train_data.config.config_hash:
-        raise InputError(config.val_data, None, "validation cache has another GT config")
+    fingerprint = train_data.fingerprint()
 
     torch.manual_seed(config.seed)
     model = build_model(config.model, train_data.mask_shape, train_data.mask_channels).to(device)
@@ -289,7 +237,9 @@ def _train(config: TrainConfig, resume: bool) -> TrainResult:
     metrics: dict[str, Any] = {"train": [], "val": []}
     start_step = 0
     if resume:
-        start_step, metrics = _restore(out, model, optimizer, scheduler, config, device)
+        start_step, metrics = _restore(
+            out, model, optimizer, scheduler, config, fingerprint, device
+        )
     inner = model
     if context.world_size > 1:
         model = nn.parallel.DistributedDataParallel(
@@ -298,11 +248,32 @@ def _train(config: TrainConfig, resume: bool) -> TrainResult:
     parameters = count_parameters(inner)
     metrics.update(config=config.to_dict(), parameters=parameters, world_size=context.world_size)
 
+    def checkpoint(step: int) -> None:
+        if context.is_main:
+            state = _checkpoint_state(step, inner, optimizer, scheduler, config, fingerprint)
+            save_checkpoint(out / CHECKPOINT_NAME, state)
+            write_json(out / METRICS_NAME, metrics)
+        barrier(context)
+
+    def validate(step: int) -> None:
+        if context.is_main and val_data is not None:
+            try:
+                metrics["val"].append(_validate(inner, val_data, config, device, out, step))
+            except Exception as error:
+                raise ValidationFailed(
+                    f"validation on {config.val_data} failed at step {step} "
+                    f"({type(error).__name__}: {error}); the checkpoint "
+                    f"{out / CHECKPOINT_NAME} of step {step} is kept (--resume continues)"
+                ) from error
+            write_json(out / METRICS_NAME, metrics)
+        barrier(context)
+
     sampler = StepSampler(
         len(train_data), config.batch_size, config.seed, context.rank, context.world_size
     )
     metres = _metres_per_unit(train_data.roi)
     end_step = config.stop_at if 0 < config.stop_at < config.steps else config.steps
+    max_norm = config.grad_clip if config.grad_clip > 0 else math.inf
     step_seconds: list[float] = []
     last_loss = float("nan")
     model.train()
@@ -318,7 +289,7 @@ def _train(config: TrainConfig, resume: bool) -> TrainResult:
         batch = batch_to_device(train_data.batch(sampler.indices(step)), device)
         generator = _generator(config.seed, _TRAIN_STREAM, step, context.rank)
         batch = add_degraded_mask(batch, train_data.roi, config.degrade, generator)
-        with _autocast(config, device):
+        with autocast(config.amp, device):
             output = model(batch)
         _check_finite(output, step)
         loss, parts = mapgr_loss(output, batch, config.loss, metres)
@@ -326,7 +297,7 @@ def _train(config: TrainConfig, resume: bool) -> TrainResult:
             raise TrainingFailed(f"step {step}: the loss is {parts['total']} ({parts})")
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
+        grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), max_norm, foreach=True)
         optimizer.step()
         scheduler.step()
         step_seconds.append(time.perf_counter() - started)
@@ -336,23 +307,45 @@ def _train(config: TrainConfig, resume: bool) -> TrainResult:
             entry = {"step": step, "loss": last_loss, "lr": scheduler.get_last_lr()[0]}
             metrics["train"].append({**entry, "grad_norm": float(grad_norm), "parts": parts})
             bar.set_postfix(loss=f"{last_loss:.4f}")
-        if val_data is not None and _due(done, config.val_every, config.steps):
-            if context.is_main:
-                metrics["val"].append(_validate(inner, val_data, config, device, out, done))
-            _barrier(context)
+        validating = val_data is not None and _due(done, config.val_every, config.steps)
         every = config.checkpoint_every or config.val_every
-        if _due(done, every, config.steps) or done == end_step:
-            if context.is_main:
-                _save_checkpoint(out / CHECKPOINT_NAME, done, inner, optimizer, scheduler, config)
-                _write_json(out / METRICS_NAME, metrics)
-            _barrier(context)
+        # The checkpoint comes first: a failing validation never loses the steps before it.
+        if validating or _due(done, every, config.steps) or done == end_step:
+            checkpoint(done)
+        if validating:
+            validate(done)
     bar.close()
+    # A run resumed after its final validation failed validates now.
+    validated = {entry["step"] for entry in metrics["val"]}
+    if val_data is not None and start_step == end_step == config.steps not in validated:
+        validate(end_step)
     seconds = statistics.median(step_seconds) if step_seconds else float("nan")
     metrics["seconds_per_step"] = seconds
     if context.is_main:
-        _write_json(out / METRICS_NAME, metrics)
+        write_json(out / METRICS_NAME, metrics)
     first = metrics["train"][0]["loss"] if metrics["train"] else None
     return TrainResult(end_step, last_loss, first, seconds, parameters, metrics["val"])
+
+
+def _checkpoint_state(
+    step: int,
+    model: MapGR,
+    optimizer: torch.optim.Optimizer,
+    scheduler: torch.optim.lr_scheduler.LRScheduler,
+    config: TrainConfig,
+    fingerprint: str,
+) -> dict[str, Any]:
+    return {
+        "step": step,
+        "model": model.state_dict(),
+        "optimizer": optimizer.state_dict(),
+        "scheduler": scheduler.state_dict(),
+        "torch_rng": torch.get_rng_state(),
+        "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+        "sampler": {"seed": config.seed, "position": step},
+        "config": json.loads(json.dumps(config.to_dict())),
+        "data_fingerprint": fingerprint,
+    }
 
 
 def _restore(
@@ -361,20 +354,19 @@ def _restore(
     optimizer: torch.optim.Optimizer,
     scheduler: torch.optim.lr_scheduler.LRScheduler,
     config: TrainConfig,
+    fingerprint: str,
     device: torch.device,
 ) -> tuple[int, dict[str, Any]]:
     """Load OUT/checkpoint.pt into the run; its step and the metrics logged up to it."""
     path = out / CHECKPOINT_NAME
-    if not path.is_file():
-        raise InputError(path, None, "--resume: no checkpoint to resume from")
-    saved = torch.load(path, map_location=device, weights_only=True)
-    _check_resume(saved["config"], config)
+    saved = load_checkpoint(path, device)
+    check_resume(path, saved, json.loads(json.dumps(config.to_dict())), fingerprint)
     model.load_state_dict(saved["model"])
     optimizer.load_state_dict(saved["optimizer"])
     scheduler.load_state_dict(saved["scheduler"])
-    torch.set_rng_state(saved["torch_rng"])
+    torch.set_rng_state(saved["torch_rng"].cpu())
     if saved["cuda_rng"] and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(saved["cuda_rng"])
+        torch.cuda.set_rng_state_all([state.cpu() for state in saved["cuda_rng"]])
     step = int(saved["step"])
     metrics: dict[str, Any] = {"train": [], "val": []}
     if (out / METRICS_NAME).is_file():
@@ -395,11 +387,6 @@ def _due(done: int, every: int, total: int) -> bool:
     return done == total or (every > 0 and done % every == 0)
 
 
-def _barrier(context: _Distributed) -> None:
-    if context.world_size > 1:
-        dist.barrier()
-
-
 def _validate(
     model: MapGR,
     data: CacheData,
@@ -409,7 +396,7 @@ def _validate(
     step: int,
 ) -> dict[str, Any]:
     predictions = predict_dataset(model, data, config, device)
-    path = out / "predictions" / f"step_{step:07d}.parquet"
+    path = out / PREDICTIONS_DIR / f"step_{step:07d}.parquet"
     frames = save_predictions(predictions, path)
     result = evaluate_predictions(data.eval_gt(), frames, str(path))
     return {"step": step, "predictions": str(path.relative_to(out)), **result}

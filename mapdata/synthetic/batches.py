@@ -1,5 +1,5 @@
 """Synthetic collated batches in the exact layout of `mapdata.cache.torch.collate_samples`,
-for the model tests that need no cache (straight open lines; orderings forward and reversed)."""
+for model checks that need no cache (straight open lines; orderings forward and reversed)."""
 
 from __future__ import annotations
 

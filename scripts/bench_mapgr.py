@@ -1,0 +1,110 @@
+"""MapGR training speed, an old source tree against this one, interleaved on the same machine.
+
+    PYTHONPATH=. python scripts/bench_mapgr.py --old /tmp/old [--repeats 5] [--steps 12]
+
+`--old` is a checkout of another commit (e.g. `git archive 92a0b28 | tar -x -C /tmp/old`).
+Both trees train the same model configurations on the same cache of synthetic road scenes
+(200 x 100 mask, 20 points, batch 4) through their own `mapdata.mapgr.train.train`, each run
+in a fresh child process with PYTHONPATH set to its tree; old and new alternate repeat by
+repeat so that the machine's load hits both alike. Each run's number is `train`'s median
+seconds per step (data, degradation, forward, loss, backward, optimizer step); the table
+shows the median over the repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from dataclasses import asdict
+from pathlib import Path
+
+from mapdata.mapgr.presets import PRESETS
+from mapdata.synthetic.road_scenes import write_road_cache
+from mapdata.types import GTConfig
+
+# Model configurations to time (ModelConfig fields; both trees know them).
+CONFIGS: dict[str, dict[str, object]] = {
+    "demo before (64-d, GRL hidden 256)": {"embed_dims": 64, "grl_hidden": 256},
+    "cpu-small preset": asdict(PRESETS["cpu-small"].model),
+}
+
+_CHILD = """
+import json, sys
+from mapdata.mapgr.config import ModelConfig
+from mapdata.mapgr.train import TrainConfig, train
+spec = json.loads(sys.argv[1])
+model = ModelConfig(**spec["model"])
+config = TrainConfig(data=spec["data"], out=spec["out"], steps=spec["steps"], batch_size=4,
+                     seed=0, threads=spec["threads"], progress=False, model=model)
+print(json.dumps({"seconds_per_step": train(config).seconds_per_step}))
+"""
+
+
+def time_once(
+    tree: Path, model: dict[str, object], data: Path, out: Path, steps: int, threads: int
+) -> float:
+    """Median seconds per step of one training run of `tree`'s code, in a child process."""
+    spec = {"model": model, "data": str(data), "out": str(out), "steps": steps}
+    spec["threads"] = threads
+    result = subprocess.run(
+        [sys.executable, "-c", _CHILD, json.dumps(spec)],
+        env={**os.environ, "PYTHONPATH": str(tree)},
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if result.returncode != 0:
+        raise RuntimeError(f"{tree}: benchmark child failed:\n{result.stderr[-2000:]}")
+    return float(json.loads(result.stdout.strip().splitlines()[-1])["seconds_per_step"])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--old", type=Path, required=True, help="source tree of the old commit")
+    parser.add_argument("--new", type=Path, default=Path.cwd(), help="source tree (default: .)")
+    parser.add_argument("--repeats", type=int, default=5, help="runs per tree and config")
+    parser.add_argument("--steps", type=int, default=12, help="training steps per run")
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: default)")
+    parser.add_argument("--json", type=Path, help="also write the results as JSON")
+    args = parser.parse_args(argv)
+    trees = {"old": args.old.resolve(), "new": args.new.resolve()}
+    times: dict[str, dict[str, list[float]]] = {c: {"old": [], "new": []} for c in CONFIGS}
+    with tempfile.TemporaryDirectory(prefix="bench_mapgr-") as tmp:
+        data = write_road_cache(Path(tmp) / "cache", 32, seed=0, config=GTConfig())
+        for repeat in range(args.repeats):
+            for name, model in CONFIGS.items():
+                for tree_name, tree in trees.items():
+                    seconds = time_once(
+                        tree, model, data, Path(tmp) / "run", args.steps, args.threads
+                    )
+                    times[name][tree_name].append(seconds)
+                    print(
+                        f"repeat {repeat}: {name}, {tree_name}: {1000 * seconds:.0f} ms/step",
+                        file=sys.stderr,
+                    )
+    rows = {
+        name: {tree: 1000 * statistics.median(values) for tree, values in by_tree.items()}
+        for name, by_tree in times.items()
+    }
+    print("| configuration | old ms/step | new ms/step | speed-up |")
+    print("|---|---:|---:|---:|")
+    for name, row in rows.items():
+        print(f"| {name} | {row['old']:.0f} | {row['new']:.0f} | {row['old'] / row['new']:.2f}x |")
+    demo_old = rows["demo before (64-d, GRL hidden 256)"]["old"]
+    demo_new = rows["cpu-small preset"]["new"]
+    print(
+        f"demo as shipped (old demo model on old code -> cpu-small on new code): "
+        f"{demo_old:.0f} -> {demo_new:.0f} ms/step, {demo_old / demo_new:.2f}x"
+    )
+    if args.json:
+        args.json.write_text(json.dumps({"ms_per_step": rows, "runs": times}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,152 @@
+"""GPU readiness check of the MapGR trainer: the paper-size model, AMP, checkpoint/resume.
+
+    PYTHONPATH=. python scripts/gpu_check.py --device cuda --amp [--steps 300] [--json out.json]
+
+Writes caches of synthetic road scenes, trains the `paper` preset for `--steps` steps in two
+halves (the second one resumed from the first one's checkpoint), validates at the end, and
+checks: every logged loss and every weight finite, the loss falls (mean of the last tenth of
+the logged losses below 0.7 x the first tenth's), the resumed run continues at the saved step
+with the optimizer state restored. Reports ms/step, samples/s, peak GPU memory and mAP. Exits 1
+when a check fails. `--device cpu --tiny` runs the same sequence on a tiny model, as a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from mapdata.mapgr.checkpoint import CHECKPOINT_NAME, METRICS_NAME
+from mapdata.mapgr.presets import PRESETS
+from mapdata.mapgr.train import TrainConfig, train
+from mapdata.synthetic.road_scenes import write_road_cache
+from mapdata.types import GTConfig
+
+# A tiny model for `--tiny` (CPU dry runs of this script).
+TINY_CHANGES: dict[str, Any] = {
+    "embed_dims": 32,
+    "num_queries": 8,
+    "num_layers": 3,
+    "num_heads": 4,
+    "ffn_dims": 64,
+    "grl_hidden": 64,
+    "grg_embed_dims": 32,
+    "encoder_channels": 16,
+    "grl_cnn_channels": 16,
+}
+
+
+def run_check(args: argparse.Namespace, work: Path) -> tuple[dict[str, Any], list[str]]:
+    """Train, resume, validate; the report and the list of failed checks."""
+    config_gt = GTConfig(resolution=0.6, num_points=10) if args.tiny else GTConfig()
+    train_cache = write_road_cache(work / "train", args.train_frames, 0, config_gt)
+    val_cache = write_road_cache(work / "val", args.val_frames, 1, config_gt, split="val")
+    preset = PRESETS["paper"]
+    model = replace(preset.model, **TINY_CHANGES) if args.tiny else preset.model
+    config = TrainConfig(
+        data=str(train_cache),
+        val_data=str(val_cache),
+        out=str(work / "run"),
+        steps=args.steps,
+        batch_size=args.batch_size,
+        lr=preset.lr,
+        warmup_steps=min(preset.warmup_steps, args.steps // 10),
+        log_every=max(1, args.steps // 50),
+        device=args.device,
+        amp=args.amp,
+        progress=not args.quiet,
+        stop_at=args.steps // 2,
+        model=model,
+    )
+    if args.device == "cuda":
+        torch.cuda.reset_peak_memory_stats()
+    started = time.perf_counter()
+    first = train(config)
+    half = torch.load(work / "run" / CHECKPOINT_NAME, map_location="cpu", weights_only=True)
+    second = train(replace(config, stop_at=0), resume=True)
+    wall = time.perf_counter() - started
+    final = torch.load(work / "run" / CHECKPOINT_NAME, map_location="cpu", weights_only=True)
+    metrics = json.loads((work / "run" / METRICS_NAME).read_text())
+    losses = [entry["loss"] for entry in metrics["train"]]
+    tenth = max(1, len(losses) // 10)
+    early, late = sum(losses[:tenth]) / tenth, sum(losses[-tenth:]) / tenth
+    seconds = statistics.median([first.seconds_per_step, second.seconds_per_step])
+    failures = []
+    if not all(math.isfinite(x) for x in losses):
+        failures.append("a logged loss is not finite")
+    if not all(bool(torch.isfinite(t).all()) for t in final["model"].values()):
+        failures.append("a weight is not finite")
+    if not late < 0.7 * early:
+        failures.append(f"the loss did not fall enough: {early:.4f} -> {late:.4f}")
+    if half["step"] != args.steps // 2 or final["step"] != args.steps:
+        failures.append(f"checkpoint steps {half['step']}, {final['step']}")
+    adam_steps = [float(s["step"]) for s in final["optimizer"]["state"].values()]
+    if any(step != args.steps for step in adam_steps):
+        failures.append("the optimizer state was not resumed (AdamW step counts differ)")
+    validation = second.validation[-1] if second.validation else {}
+    if not validation or not math.isfinite(validation["mAP_2"]):
+        failures.append("no finite validation mAP")
+    report = {
+        "device": torch.cuda.get_device_name() if args.device == "cuda" else "cpu",
+        "amp": args.amp,
+        "steps": args.steps,
+        "batch_size": args.batch_size,
+        "parameters": second.parameters,
+        "ms_per_step": 1000 * seconds,
+        "samples_per_second": args.batch_size / seconds,
+        "peak_memory_mib": (
+            torch.cuda.max_memory_allocated() / 2**20 if args.device == "cuda" else None
+        ),
+        "loss_first_tenth": early,
+        "loss_last_tenth": late,
+        "mAP_1": validation.get("mAP_1"),
+        "mAP_2": validation.get("mAP_2"),
+        "wall_seconds": wall,
+        "failures": failures,
+    }
+    return report, failures
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", choices=("cuda", "cpu"), default="cuda")
+    parser.add_argument("--amp", action="store_true", help="bfloat16 autocast (CUDA)")
+    parser.add_argument("--steps", type=int, default=300, help="(default: %(default)s)")
+    parser.add_argument("--batch-size", type=int, default=4, help="(default: %(default)s)")
+    parser.add_argument("--train-frames", type=int, default=64, help="(default: %(default)s)")
+    parser.add_argument("--val-frames", type=int, default=16, help="(default: %(default)s)")
+    parser.add_argument("--tiny", action="store_true", help="a tiny model (CPU dry run)")
+    parser.add_argument("--json", type=Path, help="also write the report here")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    args = parser.parse_args(argv)
+    if args.steps < 2:
+        parser.error("--steps must be >= 2 (two halves)")
+    if args.device == "cuda" and not torch.cuda.is_available():
+        print("gpu_check: no CUDA device is available", file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory(prefix="gpu_check-") as tmp:
+        report, failures = run_check(args, Path(tmp))
+    text = json.dumps(report, indent=2)
+    print(text)
+    if args.json:
+        args.json.write_text(text)
+    verdict = "FAILED: " + "; ".join(failures) if failures else "all checks passed"
+    print(
+        f"gpu_check: {report['device']}, {report['ms_per_step']:.1f} ms/step, "
+        f"{report['samples_per_second']:.1f} samples/s, peak {report['peak_memory_mib']} MiB, "
+        f"loss {report['loss_first_tenth']:.3f} -> {report['loss_last_tenth']:.3f}: {verdict}"
+    )
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
