@@ -54,6 +54,7 @@ def time_once(
     result = subprocess.run(
         [sys.executable, "-c", _CHILD, json.dumps(spec)],
         env={**os.environ, "PYTHONPATH": str(tree)},
+        cwd=tree,  # `python -c` puts the working directory first on sys.path
         capture_output=True,
         text=True,
         check=False,
@@ -79,9 +80,8 @@ def main(argv: list[str] | None = None) -> int:
         for repeat in range(args.repeats):
             for name, model in CONFIGS.items():
                 for tree_name, tree in trees.items():
-                    seconds = time_once(
-                        tree, model, data, Path(tmp) / "run", args.steps, args.threads
-                    )
+                    out = Path(tmp) / f"run-{repeat}-{list(CONFIGS).index(name)}-{tree_name}"
+                    seconds = time_once(tree, model, data, out, args.steps, args.threads)
                     times[name][tree_name].append(seconds)
                     print(
                         f"repeat {repeat}: {name}, {tree_name}: {1000 * seconds:.0f} ms/step",

@@ -1,4 +1,5 @@
-"""`mapdata demo` end to end on a 2-step schedule: every stage runs and leaves its outputs."""
+"""`mapdata demo` end to end on its own schedule: every stage runs, leaves its outputs, and the
+model has learned (mAP_2 >= 0.3 on the nuScenes mini_val cache; the demo aims at >= 0.5)."""
 
 from __future__ import annotations
 
@@ -8,18 +9,22 @@ from pathlib import Path
 import pytest
 
 from mapdata.cache.reader import MapCache
-from mapdata.demo import main
+from mapdata.demo import DEMO_PRESET, main
 
 
 @pytest.mark.slow
-def test_demo_runs_every_stage(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["--out", str(tmp_path), "--steps", "2", "--workers", "1"]) == 0
+def test_demo_runs_every_stage_and_learns(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["--out", str(tmp_path), "--workers", "1"]) == 0
     out = capsys.readouterr().out
     assert "demo done in" in out and "where everything is" in out
+    assert f"preset {DEMO_PRESET}" in out
     for name, frames in (("nuscenes-mini_train", 120), ("nuscenes-mini_val", 40), ("av2-val", 60)):
         assert len(MapCache(tmp_path / "cache" / name)) == frames
     metrics = json.loads((tmp_path / "eval" / "nuscenes-mini_val.json").read_text())
-    assert metrics["num_samples"] == 40 and 0.0 <= metrics["mAP_2"] <= 1.0
+    assert metrics["num_samples"] == 40
+    assert metrics["mAP_2"] >= 0.3, metrics
     pictures = sorted(p.name for p in (tmp_path / "pictures").glob("*.png"))
     assert pictures == ["av2_val_0.png", "nuscenes_val_0_pred.png"]
     assert all((tmp_path / "pictures" / p).stat().st_size > 10_000 for p in pictures)
