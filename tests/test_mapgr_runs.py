@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pyarrow.parquet as pq
 import pytest
 import torch
 
@@ -160,3 +161,42 @@ def test_merged_mask_cache_trains_with_grl_and_grg(tmp_path: Path) -> None:
     state = torch.load(out / CHECKPOINT_NAME, weights_only=True)["model"]
     assert state["grl.0.cnn.4.weight"].shape[0] == 1  # one map channel, as the cached mask
     assert state["grg.0.embed_map.0.weight"].shape[1] == 1 * 25 * 13  # pooled 1-channel map
+
+
+def _av2_like_cache(root: Path, num_samples: int) -> Path:
+    """Road scenes recorded as dataset "av2" (ten frames per scene), for the AV2 protocol."""
+    config = GTConfig(resolution=0.6, num_points=10)
+    return write_road_cache(root, num_samples, 5, config, split="val", dataset="av2")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("extra", "frames", "interval"),
+    [
+        ((), 3, 4),  # AV2 protocol: every 4th frame of the split by timestamp (0, 4, 8)
+        (("--val-interval", "1"), 12, 1),
+        (("--val-interval", "4", "--val-interval-scope", "scene"), 4, 4),  # 0, 4, 8 | 10
+    ],
+)
+def test_validation_follows_the_dataset_protocol_unless_told(
+    mapgr_cache: Path, tmp_path: Path, extra: tuple[str, ...], frames: int, interval: int
+) -> None:
+    val = _av2_like_cache(tmp_path / "av2-val", 12)
+    out = tmp_path / "run"
+    assert train_mapgr.main([*_args(mapgr_cache, out, "--val-data", str(val)), *extra]) == 0
+    (entry,) = json.loads((out / METRICS_NAME).read_text())["val"]
+    assert entry["interval"] == interval and entry["num_samples"] == frames
+    assert pq.read_table(out / entry["predictions"]).num_rows == frames
+
+
+@pytest.mark.slow
+def test_ordering_is_a_run_setting(
+    mapgr_cache: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    assert train_mapgr.main(_args(mapgr_cache, out, "--ordering", "full", "--steps", "4")) == 0
+    config = json.loads((out / METRICS_NAME).read_text())["config"]
+    assert config["ordering"] == "full"
+    capsys.readouterr()
+    assert train_mapgr.main([*_args(mapgr_cache, out, "--steps", "4"), "--resume"]) == 2
+    assert "ordering = full" in capsys.readouterr().err

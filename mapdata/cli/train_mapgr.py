@@ -13,11 +13,14 @@ import sys
 from dataclasses import replace
 from typing import Any
 
+from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import MapDataError
 from mapdata.mapgr.config import ModelConfig
+from mapdata.mapgr.data import PROTOCOL_INTERVALS
 from mapdata.mapgr.degrade import DegradeConfig
 from mapdata.mapgr.presets import PRESETS, Preset
 from mapdata.mapgr.train import TrainConfig, TrainingFailed, ValidationFailed, train
+from mapdata.types import ORDERINGS
 
 DEFAULT_PRESET = "paper"
 # Options whose default comes from --preset: (flag's dest, where the preset keeps it).
@@ -47,8 +50,22 @@ def _parser() -> argparse.ArgumentParser:
     add(
         "--val-interval",
         type=int,
-        default=defaults.val_interval,
-        help="validate on every k-th frame per scene (default: %(default)s, every frame)",
+        help="validate on every k-th frame (default: the validation dataset's protocol: "
+        + ", ".join(f"{name} {k}" for name, k in PROTOCOL_INTERVALS.items())
+        + ", otherwise 1)",
+    )
+    add(
+        "--val-interval-scope",
+        choices=INTERVAL_SCOPES,
+        default=defaults.val_interval_scope,
+        help="split: every k-th frame of the whole split sorted by timestamp (MapTRv2's "
+        "protocol); scene: every k-th frame of each scene (default: %(default)s)",
+    )
+    add(
+        "--ordering",
+        choices=ORDERINGS,
+        default=defaults.ordering,
+        help="the GT orderings the matcher picks the best of (default: %(default)s)",
     )
     add("--out", required=True, help="run directory: checkpoint, metrics, predictions (required)")
     add(
@@ -138,6 +155,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         out=args.out,
         val_data=args.val_data,
         val_interval=args.val_interval,
+        val_interval_scope=args.val_interval_scope,
+        ordering=args.ordering,
         **{name: value[name] for name in _SCHEDULE},
         weight_decay=args.weight_decay,
         grad_clip=args.grad_clip,

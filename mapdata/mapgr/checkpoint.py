@@ -35,6 +35,7 @@ RESUME_KEYS = (
     "model",
     "loss",
     "degrade",
+    "ordering",
 )
 
 
@@ -101,11 +102,11 @@ def check_resume(
     cache (`fingerprint`, see `CacheData.fingerprint`) differ from the checkpoint's."""
     config = saved["config"]
     for key in RESUME_KEYS:
-        if config[key] != current[key]:
+        if config.get(key) != current[key]:
             raise InputError(
                 path,
                 key,
-                f"the checkpoint was made with {key} = {config[key]}, this run asks for "
+                f"the checkpoint was made with {key} = {config.get(key)}, this run asks for "
                 f"{current[key]}; resume with the same settings",
             )
     old = saved.get("data_fingerprint")

@@ -17,19 +17,51 @@ from mapdata.eval import load_gt
 from mapdata.eval.evaluator import GTFrame
 from mapdata.types import GTConfig, MapSample
 
+# Frame selection of each dataset's validation protocol: MapTRv2 validates AV2 on every 4th
+# frame of the split sorted by timestamp, nuScenes on every key frame.
+PROTOCOL_INTERVALS = {"av2": 4}
+
+
+def protocol_interval(dataset: str) -> int:
+    """The validation interval of `dataset`'s protocol (1 where it takes every frame)."""
+    return PROTOCOL_INTERVALS.get(dataset, 1)
+
 
 class CacheData:
-    """Samples of one cache directory, batched as `collate_samples` does."""
+    """Samples of one cache directory, batched as `collate_samples` does.
 
-    def __init__(self, path: str | Path, interval: int = 1) -> None:
+    `interval` / `interval_scope` select frames as `MapCache` does; `ordering` is the read-time
+    set of permutation-equivalent orderings the matcher chooses from ("maptr_v2" or "full").
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        interval: int = 1,
+        interval_scope: str = "split",
+        ordering: str = "maptr_v2",
+    ) -> None:
         self.path = Path(path)
         self.interval = interval
+        self.interval_scope = interval_scope
         if not (self.path / "manifest.json").is_file():
             raise InputError(self.path, None, "not a mapdata cache (no manifest.json)")
-        self.dataset = MapDataset(self.path, interval=interval, normalize=True, dims=2)
+        self.dataset = MapDataset(
+            self.path,
+            interval=interval,
+            interval_scope=interval_scope,
+            normalize=True,
+            dims=2,
+            ordering=ordering,
+        )
         if len(self.dataset) == 0:
             raise InputError(self.path, None, "the cache holds no samples")
         self._eval_gt: dict[str, GTFrame] | None = None
+
+    @property
+    def dataset_name(self) -> str:
+        """The manifest's dataset ("av2", "nuscenes", ...)."""
+        return str(self.dataset.cache.manifest["dataset"])
 
     @property
     def config(self) -> GTConfig:
@@ -76,5 +108,7 @@ class CacheData:
     def eval_gt(self) -> dict[str, GTFrame]:
         """The evaluator's GT of the samples this view reads (loaded once)."""
         if self._eval_gt is None:
-            self._eval_gt = load_gt(self.path, interval=self.interval)
+            self._eval_gt = load_gt(
+                self.path, interval=self.interval, interval_scope=self.interval_scope
+            )
         return self._eval_gt

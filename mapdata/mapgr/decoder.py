@@ -105,24 +105,22 @@ class DecoderLayer(nn.Module):
         reference: torch.Tensor,
         bev: torch.Tensor,
     ) -> torch.Tensor:
-        """query [B, Q, P, D]; query_pos [Q, P, D] (the same for every sample);
-        reference [B, Q, P, 2]; bev [B, D, Hb, Wb]."""
+        """query, query_pos [B, Q, P, D]; reference [B, Q, P, 2]; bev [B, D, Hb, Wb]."""
         batch, num_queries, num_points, dims = query.shape
         # Across instances, for each point index.
-        x = query.transpose(1, 2)  # [B, P, Q, D]
-        keys = (x + query_pos.transpose(0, 1)).reshape(batch * num_points, num_queries, dims)
-        x = x.reshape(batch * num_points, num_queries, dims)
-        attended = self.inter_attention(keys, keys, x, need_weights=False)[0]
+        x = query.transpose(1, 2).reshape(batch * num_points, num_queries, dims)
+        pos = query_pos.transpose(1, 2).reshape(batch * num_points, num_queries, dims)
+        attended = self.inter_attention(x + pos, x + pos, x, need_weights=False)[0]
         x = self.norms[0](x + self.dropout(attended))
         x = x.view(batch, num_points, num_queries, dims).transpose(1, 2)
         # Across the points of each instance.
-        keys = (x + query_pos).reshape(batch * num_queries, num_points, dims)
         x = x.reshape(batch * num_queries, num_points, dims)
-        attended = self.intra_attention(keys, keys, x, need_weights=False)[0]
+        pos = query_pos.reshape(batch * num_queries, num_points, dims)
+        attended = self.intra_attention(x + pos, x + pos, x, need_weights=False)[0]
         x = self.norms[1](x + self.dropout(attended))
         # Into the BEV.
         x = x.view(batch, num_queries * num_points, dims)
-        pos = query_pos.reshape(1, num_queries * num_points, dims)
+        pos = query_pos.reshape(batch, num_queries * num_points, dims)
         flat_reference = reference.reshape(batch, num_queries * num_points, 2)
         sampled = self.cross_attention(x + pos, flat_reference, bev)
         x = self.norms[2](x + self.dropout(sampled))

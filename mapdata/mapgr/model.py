@@ -100,9 +100,10 @@ class MapGR(nn.Module):
         dims = self.config.embed_dims
         # Hierarchical queries: instance + point embeddings, split into (position, content).
         embedding = self.instance_embedding.weight[:, None, :] + self.point_embedding.weight[None]
-        query_pos, query = embedding.split(dims, dim=-1)  # [Q, P, D] each, for every sample
+        query_pos, query = embedding.split(dims, dim=-1)
+        query_pos = query_pos.expand(batch_size, -1, -1, -1)
         query = query.expand(batch_size, -1, -1, -1)
-        reference = torch.sigmoid(self.initial_reference(query_pos)).expand(batch_size, -1, -1, -1)
+        reference = torch.sigmoid(self.initial_reference(query_pos))
         out = MapGROutput([], [], [], [])
         for index, (layer, heads) in enumerate(zip(self.layers, self.heads, strict=True)):
             query = layer(query, query_pos, reference, bev)

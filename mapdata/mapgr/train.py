@@ -21,6 +21,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import InputError
 from mapdata.mapgr.bev import DEGRADED_MASK_KEY
 from mapdata.mapgr.checkpoint import (
@@ -34,7 +35,7 @@ from mapdata.mapgr.checkpoint import (
     write_json,
 )
 from mapdata.mapgr.config import LossConfig, ModelConfig
-from mapdata.mapgr.data import CacheData
+from mapdata.mapgr.data import CacheData, protocol_interval
 from mapdata.mapgr.degrade import DegradeConfig, degrade_masks
 from mapdata.mapgr.distributed import (
     autocast,
@@ -49,6 +50,7 @@ from mapdata.mapgr.predict import SamplePrediction, decode_predictions
 from mapdata.mapgr.sampler import StepSampler
 from mapdata.mapgr.schedule import WarmupCosine
 from mapdata.mapgr.validate import evaluate_predictions, save_predictions
+from mapdata.types import ORDERINGS
 
 __all__ = ["CHECKPOINT_NAME", "METRICS_NAME", "TrainConfig", "TrainResult", "train"]
 # Seed-stream tags of the degradation generator (training steps vs validation batches).
@@ -62,7 +64,9 @@ class TrainConfig:
     data: str
     out: str
     val_data: str | None = None
-    val_interval: int = 1
+    val_interval: int | None = None  # None: the validation dataset's protocol
+    val_interval_scope: str = "split"
+    ordering: str = "maptr_v2"
     steps: int = 1000
     batch_size: int = 4
     lr: float = 6e-4
@@ -89,7 +93,6 @@ class TrainConfig:
             "steps": 1,
             "batch_size": 1,
             "log_every": 1,
-            "val_interval": 1,
             "max_predictions": 1,
             "warmup_steps": 0,
             "val_every": 0,
@@ -100,6 +103,12 @@ class TrainConfig:
         for name, minimum in at_least.items():
             if getattr(self, name) < minimum:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= {minimum}")
+        if self.val_interval is not None and self.val_interval < 1:
+            raise ValueError(f"--val-interval must be >= 1, got {self.val_interval}")
+        if self.val_interval_scope not in INTERVAL_SCOPES:
+            raise ValueError(f"--val-interval-scope must be one of {INTERVAL_SCOPES}")
+        if self.ordering not in ORDERINGS:
+            raise ValueError(f"--ordering must be one of {ORDERINGS}, got {self.ordering!r}")
         if not self.lr > 0 or not math.isfinite(self.lr):
             raise ValueError(f"--lr must be a positive number, got {self.lr}")
         if not self.grad_clip >= 0:  # also refuses NaN
@@ -212,9 +221,9 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
         torch.use_deterministic_algorithms(True)
     out = Path(config.out)
     # Everything that can be checked is checked before step 1: the run directory, both caches.
-    train_data = CacheData(config.data)
+    train_data = CacheData(config.data, ordering=config.ordering)
     train_data.batch([0])
-    val_data = CacheData(config.val_data, config.val_interval) if config.val_data else None
+    val_data = _open_validation(config)
     if val_data is not None:
         if val_data.config.config_hash != train_data.config.config_hash:
             raise InputError(config.val_data, None, "validation cache has another GT config")
@@ -327,6 +336,16 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
     return TrainResult(end_step, last_loss, first, seconds, parameters, metrics["val"])
 
 
+def _open_validation(config: TrainConfig) -> CacheData | None:
+    """The validation cache, its frames selected by --val-interval or its dataset's protocol."""
+    if not config.val_data:
+        return None
+    interval = config.val_interval
+    if interval is None:
+        interval = protocol_interval(CacheData(config.val_data).dataset_name)
+    return CacheData(config.val_data, interval, config.val_interval_scope, config.ordering)
+
+
 def _checkpoint_state(
     step: int,
     model: MapGR,
@@ -399,4 +418,5 @@ def _validate(
     path = out / PREDICTIONS_DIR / f"step_{step:07d}.parquet"
     frames = save_predictions(predictions, path)
     result = evaluate_predictions(data.eval_gt(), frames, str(path))
-    return {"step": step, "predictions": str(path.relative_to(out)), **result}
+    selection = {"interval": data.interval, "interval_scope": data.interval_scope}
+    return {"step": step, "predictions": str(path.relative_to(out)), **selection, **result}

@@ -63,8 +63,10 @@ def road_samples(
     config: GTConfig,
     split: str = "train",
     crossing_probability: float = 0.7,
+    dataset: str = DATASET,
 ) -> list[MapSample]:
-    """`num_samples` road-scene samples, seeded, ten per scene, 0.5 s apart."""
+    """`num_samples` road-scene samples, seeded, ten per scene, 0.5 s apart; `dataset` is the
+    name they carry (another one lets a test stand in for a dataset's protocol)."""
     rng = np.random.default_rng([seed, num_samples])
     samples = []
     for index in range(num_samples):
@@ -72,7 +74,7 @@ def road_samples(
         samples.append(
             make_sample(
                 sample_id=f"{scene}/{index:06d}",
-                dataset=DATASET,
+                dataset=dataset,
                 split=split,
                 scene_id=scene,
                 location="nowhere",
@@ -94,10 +96,11 @@ def write_road_cache(
     config: GTConfig,
     split: str = "train",
     crossing_probability: float = 0.7,
+    dataset: str = DATASET,
 ) -> Path:
     """A cache directory of `road_samples` (replaced if it exists)."""
-    samples = road_samples(num_samples, seed, config, split, crossing_probability)
-    with CacheWriter(out, config, dataset=DATASET, split=split, overwrite=True) as writer:
+    samples = road_samples(num_samples, seed, config, split, crossing_probability, dataset)
+    with CacheWriter(out, config, dataset=dataset, split=split, overwrite=True) as writer:
         for sample in samples:
             writer.add(sample)
     return out
