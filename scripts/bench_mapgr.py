@@ -3,8 +3,9 @@
     PYTHONPATH=. python scripts/bench_mapgr.py --old /tmp/old [--repeats 5] [--steps 12]
 
 `--old` is a checkout of another commit (e.g. `git archive 92a0b28 | tar -x -C /tmp/old`).
-Both trees train the same model configurations on the same cache of synthetic road scenes
-(200 x 100 mask, 20 points, batch 4) through their own `mapdata.mapgr.train.train`, each run
+Both trees train the same model configurations on the same synthetic road scenes (each tree
+writes them into a cache of its own format; 200 x 100 mask, 20 points, batch 4) through their
+own `mapdata.mapgr.train.train`, each run
 in a fresh child process with PYTHONPATH set to its tree; old and new alternate repeat by
 repeat so that the machine's load hits both alike. Each run's number is `train`'s median
 seconds per step (data, degradation, forward, loss, backward, optimizer step); the table
@@ -24,14 +25,24 @@ from dataclasses import asdict
 from pathlib import Path
 
 from mapdata.mapgr.presets import PRESETS
-from mapdata.synthetic.road_scenes import write_road_cache
-from mapdata.types import GTConfig
 
 # Model configurations to time (ModelConfig fields; both trees know them).
 CONFIGS: dict[str, dict[str, object]] = {
     "demo before (64-d, GRL hidden 256)": {"embed_dims": 64, "grl_hidden": 256},
     "cpu-small preset": asdict(PRESETS["cpu-small"].model),
 }
+
+# Each tree writes its own copy of the same road scenes (cache formats differ across commits).
+_WRITE_CACHE = """
+import sys
+from pathlib import Path
+from mapdata.types import GTConfig
+try:
+    from mapdata.synthetic.road_scenes import write_road_cache
+except ImportError:  # before the road scenes moved into the package
+    from scripts.ablate_mapgr import write_synthetic_cache as write_road_cache
+write_road_cache(Path(sys.argv[1]), 32, seed=0, config=GTConfig())
+"""
 
 _CHILD = """
 import json, sys
@@ -45,14 +56,10 @@ print(json.dumps({"seconds_per_step": train(config).seconds_per_step}))
 """
 
 
-def time_once(
-    tree: Path, model: dict[str, object], data: Path, out: Path, steps: int, threads: int
-) -> float:
-    """Median seconds per step of one training run of `tree`'s code, in a child process."""
-    spec = {"model": model, "data": str(data), "out": str(out), "steps": steps}
-    spec["threads"] = threads
+def _child(tree: Path, code: str, argument: str) -> str:
+    """Run `code` with `tree` first on sys.path; its stdout."""
     result = subprocess.run(
-        [sys.executable, "-c", _CHILD, json.dumps(spec)],
+        [sys.executable, "-c", code, argument],
         env={**os.environ, "PYTHONPATH": str(tree)},
         cwd=tree,  # `python -c` puts the working directory first on sys.path
         capture_output=True,
@@ -61,7 +68,17 @@ def time_once(
     )
     if result.returncode != 0:
         raise RuntimeError(f"{tree}: benchmark child failed:\n{result.stderr[-2000:]}")
-    return float(json.loads(result.stdout.strip().splitlines()[-1])["seconds_per_step"])
+    return result.stdout
+
+
+def time_once(
+    tree: Path, model: dict[str, object], data: Path, out: Path, steps: int, threads: int
+) -> float:
+    """Median seconds per step of one training run of `tree`'s code, in a child process."""
+    spec = {"model": model, "data": str(data), "out": str(out), "steps": steps}
+    spec["threads"] = threads
+    stdout = _child(tree, _CHILD, json.dumps(spec))
+    return float(json.loads(stdout.strip().splitlines()[-1])["seconds_per_step"])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,11 +93,14 @@ def main(argv: list[str] | None = None) -> int:
     trees = {"old": args.old.resolve(), "new": args.new.resolve()}
     times: dict[str, dict[str, list[float]]] = {c: {"old": [], "new": []} for c in CONFIGS}
     with tempfile.TemporaryDirectory(prefix="bench_mapgr-") as tmp:
-        data = write_road_cache(Path(tmp) / "cache", 32, seed=0, config=GTConfig())
+        caches = {name: Path(tmp) / f"cache-{name}" for name in trees}
+        for name, tree in trees.items():
+            _child(tree, _WRITE_CACHE, str(caches[name]))
         for repeat in range(args.repeats):
             for name, model in CONFIGS.items():
                 for tree_name, tree in trees.items():
                     out = Path(tmp) / f"run-{repeat}-{list(CONFIGS).index(name)}-{tree_name}"
+                    data = caches[tree_name]
                     seconds = time_once(tree, model, data, out, args.steps, args.threads)
                     times[name][tree_name].append(seconds)
                     print(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -49,6 +50,40 @@ def test_instance_dropout_clears_only_the_dropped_instance_channel() -> None:
     out = degrade_masks(mask, classes, points, ROI, config, generator)
     assert torch.equal(out[0, 1], mask[0, 1])
     assert float(out[0, 0].sum()) == 0.0
+
+
+def _pixel_distances(vertices: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Euclidean distance (px) of every pixel centre to the polyline (u, v), brute force."""
+    v, u = np.mgrid[0:height, 0:width] + 0.5
+    pixels = np.stack([u.ravel(), v.ravel()], axis=1)
+    best = np.full(len(pixels), np.inf)
+    for start, end in itertools.pairwise(vertices):
+        edge = end - start
+        t = np.clip(((pixels - start) @ edge) / max(float(edge @ edge), 1e-12), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(pixels - (start + t[:, None] * edge), axis=1))
+    return best.reshape(height, width)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    vertices=st.lists(
+        st.tuples(st.floats(0.05, 0.95), st.floats(0.05, 0.95)), min_size=2, max_size=5
+    )
+)
+def test_instance_dropout_clears_near_pixels_and_keeps_far_ones(
+    vertices: list[tuple[float, float]],
+) -> None:
+    """Cleared within 1.5 px of the polyline, kept beyond 4.3 px (a 2 px radius, sampled)."""
+    height, width = 40, 20
+    mask = torch.ones(1, 1, height, width)
+    points = torch.tensor([vertices], dtype=torch.float32)[:, None]  # [1, 1, V, 2] (x, y)
+    config = DegradeConfig(1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    out = degrade_masks(mask, torch.tensor([[0]]), points, ROI, config, torch.Generator())
+    line = np.array([[(1 - y) * width, (1 - x) * height] for x, y in vertices])
+    distance = _pixel_distances(line, height, width)
+    cleared = out[0, 0].numpy() == 0.0
+    assert cleared[distance <= 1.5].all()
+    assert not cleared[distance >= 4.3].any()
 
 
 def test_degradation_is_seeded_and_changes_the_mask() -> None:
