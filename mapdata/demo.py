@@ -54,7 +54,7 @@ def _write_datasets(out: Path, seed: int) -> tuple[Path, Path]:
     return nuscenes.root, av2_split.parent
 
 
-def run_demo(out: Path, steps: int, workers: int, seed: int) -> dict[str, Path]:
+def run_demo(out: Path, steps: int, workers: int, seed: int, threads: int = 0) -> dict[str, Path]:
     """Run every stage; returns the paths a user looks at next."""
     nuscenes_root, av2_root = _write_datasets(out, seed)
     caches = {
@@ -101,6 +101,8 @@ def run_demo(out: Path, steps: int, workers: int, seed: int) -> dict[str, Path]:
             str(steps),
             "--seed",
             str(seed),
+            "--threads",
+            str(threads),
             "--overwrite",
         ],
     )
@@ -163,10 +165,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--seed", type=int, default=0, help="seed of data and training (default: 0)"
     )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=0,
+        help="torch CPU threads of the training; 0: one per core, 1 is faster on a busy machine "
+        "(default: 0)",
+    )
     args = parser.parse_args(argv)
     start = time.perf_counter()
     try:
-        paths = run_demo(args.out.resolve(), args.steps, args.workers, args.seed)
+        paths = run_demo(args.out.resolve(), args.steps, args.workers, args.seed, args.threads)
     except SystemExit as stop:
         print(f"demo stopped: a step failed with exit code {stop.code}", file=sys.stderr)
         return int(stop.code or 1)

@@ -142,7 +142,7 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, type=Path, help="caches and run directories")
+    parser.add_argument("--out", type=Path, help="caches and run directories (required to train)")
     parser.add_argument("--steps", type=int, default=800, help="(default: %(default)s)")
     parser.add_argument("--val-every", type=int, default=200, help="(default: %(default)s)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="(default: 0 1 2)")
@@ -152,7 +152,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--av2-val", type=Path, help="its validation cache")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default: 1)")
     parser.add_argument("--json", type=Path, help="also write the rows as JSON")
+    parser.add_argument(
+        "--table-from",
+        type=Path,
+        nargs="+",
+        help="only print the table of the rows in these --json files (e.g. one per seed, run "
+        "in parallel)",
+    )
     args = parser.parse_args(argv)
+    if args.table_from:
+        print(table([row for path in args.table_from for row in json.loads(path.read_text())]))
+        return 0
+    if args.out is None:
+        parser.error("--out is required to train")
     if (args.av2_train is None) != (args.av2_val is None):
         parser.error("--av2-train and --av2-val go together")
     roads = (

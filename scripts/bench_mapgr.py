@@ -8,8 +8,8 @@ writes them into a cache of its own format; 200 x 100 mask, 20 points, batch 4) 
 own `mapdata.mapgr.train.train`, each run
 in a fresh child process with PYTHONPATH set to its tree; old and new alternate repeat by
 repeat so that the machine's load hits both alike. Each run's number is `train`'s median
-seconds per step (data, degradation, forward, loss, backward, optimizer step); the table
-shows the median over the repeats.
+seconds per step (data, degradation, forward, loss, backward, optimizer step), by the wall
+clock or (`--clock cpu`) the process's CPU time; the table shows the median over the repeats.
 """
 
 from __future__ import annotations
@@ -45,10 +45,12 @@ write_road_cache(Path(sys.argv[1]), 32, seed=0, config=GTConfig())
 """
 
 _CHILD = """
-import json, sys
+import json, sys, time
 from mapdata.mapgr.config import ModelConfig
 from mapdata.mapgr.train import TrainConfig, train
 spec = json.loads(sys.argv[1])
+if spec["clock"] == "cpu":  # both trees time a step with time.perf_counter
+    time.perf_counter = time.process_time
 model = ModelConfig(**spec["model"])
 config = TrainConfig(data=spec["data"], out=spec["out"], steps=spec["steps"], batch_size=4,
                      seed=0, threads=spec["threads"], progress=False, model=model)
@@ -72,26 +74,44 @@ def _child(tree: Path, code: str, argument: str) -> str:
 
 
 def time_once(
-    tree: Path, model: dict[str, object], data: Path, out: Path, steps: int, threads: int
+    tree: Path,
+    model: dict[str, object],
+    data: Path,
+    out: Path,
+    steps: int,
+    threads: int,
+    clock: str,
 ) -> float:
     """Median seconds per step of one training run of `tree`'s code, in a child process."""
     spec = {"model": model, "data": str(data), "out": str(out), "steps": steps}
     spec["threads"] = threads
+    spec["clock"] = clock
     stdout = _child(tree, _CHILD, json.dumps(spec))
     return float(json.loads(stdout.strip().splitlines()[-1])["seconds_per_step"])
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--old", type=Path, required=True, help="source tree of the old commit")
+    parser.add_argument(
+        "--old", type=Path, help="source tree of the old commit (default: time this tree only)"
+    )
     parser.add_argument("--new", type=Path, default=Path.cwd(), help="source tree (default: .)")
     parser.add_argument("--repeats", type=int, default=5, help="runs per tree and config")
     parser.add_argument("--steps", type=int, default=12, help="training steps per run")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: default)")
+    parser.add_argument(
+        "--clock",
+        choices=("wall", "cpu"),
+        default="wall",
+        help="wall: elapsed time; cpu: the process's CPU time, steadier on a loaded machine "
+        "(use with --threads 1) (default: %(default)s)",
+    )
     parser.add_argument("--json", type=Path, help="also write the results as JSON")
     args = parser.parse_args(argv)
-    trees = {"old": args.old.resolve(), "new": args.new.resolve()}
-    times: dict[str, dict[str, list[float]]] = {c: {"old": [], "new": []} for c in CONFIGS}
+    trees = {"new": args.new.resolve()}
+    if args.old is not None:
+        trees = {"old": args.old.resolve(), **trees}
+    times: dict[str, dict[str, list[float]]] = {c: {t: [] for t in trees} for c in CONFIGS}
     with tempfile.TemporaryDirectory(prefix="bench_mapgr-") as tmp:
         caches = {name: Path(tmp) / f"cache-{name}" for name in trees}
         for name, tree in trees.items():
@@ -101,7 +121,9 @@ def main(argv: list[str] | None = None) -> int:
                 for tree_name, tree in trees.items():
                     out = Path(tmp) / f"run-{repeat}-{list(CONFIGS).index(name)}-{tree_name}"
                     data = caches[tree_name]
-                    seconds = time_once(tree, model, data, out, args.steps, args.threads)
+                    seconds = time_once(
+                        tree, model, data, out, args.steps, args.threads, args.clock
+                    )
                     times[name][tree_name].append(seconds)
                     print(
                         f"repeat {repeat}: {name}, {tree_name}: {1000 * seconds:.0f} ms/step",
@@ -111,16 +133,23 @@ def main(argv: list[str] | None = None) -> int:
         name: {tree: 1000 * statistics.median(values) for tree, values in by_tree.items()}
         for name, by_tree in times.items()
     }
-    print("| configuration | old ms/step | new ms/step | speed-up |")
-    print("|---|---:|---:|---:|")
-    for name, row in rows.items():
-        print(f"| {name} | {row['old']:.0f} | {row['new']:.0f} | {row['old'] / row['new']:.2f}x |")
-    demo_old = rows["demo before (64-d, GRL hidden 256)"]["old"]
-    demo_new = rows["cpu-small preset"]["new"]
-    print(
-        f"demo as shipped (old demo model on old code -> cpu-small on new code): "
-        f"{demo_old:.0f} -> {demo_new:.0f} ms/step, {demo_old / demo_new:.2f}x"
-    )
+    if args.old is None:
+        print("| configuration | ms/step |")
+        print("|---|---:|")
+        for name, row in rows.items():
+            print(f"| {name} | {row['new']:.0f} |")
+    else:
+        print("| configuration | old ms/step | new ms/step | speed-up |")
+        print("|---|---:|---:|---:|")
+        for name, row in rows.items():
+            speedup = row["old"] / row["new"]
+            print(f"| {name} | {row['old']:.0f} | {row['new']:.0f} | {speedup:.2f}x |")
+        demo_old = rows["demo before (64-d, GRL hidden 256)"]["old"]
+        demo_new = rows["cpu-small preset"]["new"]
+        print(
+            f"demo as shipped (old demo model on old code -> cpu-small on new code): "
+            f"{demo_old:.0f} -> {demo_new:.0f} ms/step, {demo_old / demo_new:.2f}x"
+        )
     if args.json:
         args.json.write_text(json.dumps({"ms_per_step": rows, "runs": times}, indent=2))
     return 0

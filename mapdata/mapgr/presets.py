@@ -3,7 +3,8 @@
 A preset fills every training and model option the command line leaves out; an explicit
 option always wins. `paper` is the MapTR/MapGR size (the defaults of `ModelConfig` and
 `TrainConfig`); `cpu-small` is sized to show learning in minutes on two CPU cores (the demo
-uses it): a 64-d decoder with 30 queries, 4 layers, no dropout and a higher learning rate.
+uses it): a 64-d decoder with 24 queries, 3 layers (GRL/GRG after the first two), no dropout
+and a higher learning rate.
 """
 
 from __future__ import annotations
@@ -35,11 +36,11 @@ PRESETS: dict[str, Preset] = {
         warmup_steps=50,
     ),
     "cpu-small": Preset(
-        description="a small model that learns in minutes on a CPU (64-d, 30 queries, 4 layers)",
+        description="a small model that learns in minutes on a CPU (64-d, 24 queries, 3 layers)",
         model=ModelConfig(
             embed_dims=64,
-            num_queries=30,
-            num_layers=4,
+            num_queries=24,
+            num_layers=3,
             num_heads=4,
             ffn_dims=128,
             dropout=0.0,
@@ -48,7 +49,7 @@ PRESETS: dict[str, Preset] = {
             grl_cnn_channels=32,
             grg_embed_dims=64,
         ),
-        steps=1200,
+        steps=1000,
         batch_size=4,
         lr=2e-3,
         warmup_steps=50,
