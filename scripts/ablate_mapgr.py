@@ -146,6 +146,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=800, help="(default: %(default)s)")
     parser.add_argument("--val-every", type=int, default=200, help="(default: %(default)s)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="(default: 0 1 2)")
+    parser.add_argument(
+        "--variants",
+        nargs="+",
+        choices=list(VARIANTS),
+        default=list(VARIANTS),
+        help="which variants to train (default: all three)",
+    )
+    parser.add_argument(
+        "--datasets",
+        nargs="+",
+        choices=("roads", "av2"),
+        default=["roads", "av2"],
+        help="which datasets to train on (default: roads, and av2 when given)",
+    )
     parser.add_argument("--train", type=int, default=64, help="road-scene training frames")
     parser.add_argument("--val", type=int, default=32, help="road-scene validation frames")
     parser.add_argument("--av2-train", type=Path, help="an AV2 training cache (optional)")
@@ -174,10 +188,11 @@ def main(argv: list[str] | None = None) -> int:
     datasets = {"roads": roads}
     if args.av2_train is not None:
         datasets["av2"] = (args.av2_train, args.av2_val)
+    datasets = {name: caches for name, caches in datasets.items() if name in args.datasets}
     rows = []
     for seed in args.seeds:
         for dataset, caches in datasets.items():
-            for variant in VARIANTS:
+            for variant in args.variants:
                 rows.append(run_one(args.out, dataset, caches, variant, seed, args))
                 if args.json:
                     args.json.write_text(json.dumps(rows, indent=2))

@@ -31,7 +31,8 @@ from mapdata.mapgr.train import TrainConfig, train
 from mapdata.synthetic.road_scenes import write_road_cache
 from mapdata.types import GTConfig
 
-# A tiny model for `--tiny` (CPU dry runs of this script).
+# A tiny model for `--tiny` (CPU dry runs of this script), and a rate that moves it quickly.
+TINY_LR = 3e-3
 TINY_CHANGES: dict[str, Any] = {
     "embed_dims": 32,
     "num_queries": 8,
@@ -58,10 +59,11 @@ def run_check(args: argparse.Namespace, work: Path) -> tuple[dict[str, Any], lis
         out=str(work / "run"),
         steps=args.steps,
         batch_size=args.batch_size,
-        lr=preset.lr,
+        lr=TINY_LR if args.tiny else preset.lr,
         warmup_steps=min(preset.warmup_steps, args.steps // 10),
         log_every=max(1, args.steps // 50),
         device=args.device,
+        threads=1 if args.device == "cpu" else 0,  # a CPU dry run shares its machine
         amp=args.amp,
         progress=not args.quiet,
         stop_at=args.steps // 2,

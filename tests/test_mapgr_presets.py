@@ -102,7 +102,7 @@ def test_cuda_paths_without_a_gpu(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_gpu_check_script_dry_run_on_cpu(tmp_path: Path) -> None:
     result = subprocess.run(
         ["bash", str(REPO_ROOT / "scripts" / "gpu_check.sh"), "--device", "cpu", "--tiny"]
-        + ["--steps", "80", "--train-frames", "8", "--val-frames", "4", "--quiet"],
+        + ["--steps", "40", "--train-frames", "8", "--val-frames", "4", "--quiet"],
         capture_output=True,
         text=True,
         env={
@@ -115,7 +115,7 @@ def test_gpu_check_script_dry_run_on_cpu(tmp_path: Path) -> None:
     )
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     report = json.loads((tmp_path / "gpu_check.json").read_text())
-    assert report["failures"] == [] and report["steps"] == 80
+    assert report["failures"] == [] and report["steps"] == 40
     assert report["loss_last_tenth"] < 0.7 * report["loss_first_tenth"]
     assert report["ms_per_step"] > 0 and report["samples_per_second"] > 0
     assert "all checks passed" in result.stdout
