@@ -16,7 +16,8 @@ from mapdata.demo import DEMO_PRESET, main
 def test_demo_runs_every_stage_and_learns(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main(["--out", str(tmp_path), "--workers", "1"]) == 0
+    # One thread: steady on a shared machine (two threads were 50x slower under load).
+    assert main(["--out", str(tmp_path), "--workers", "1", "--threads", "1"]) == 0
     out = capsys.readouterr().out
     assert "demo done in" in out and "where everything is" in out
     assert f"preset {DEMO_PRESET}" in out
