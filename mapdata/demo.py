@@ -2,7 +2,7 @@
 
 Writes a synthetic nuScenes dataset (official layout, loaded by the real devkit) and a
 synthetic Argoverse 2 split (sensor layout, read with the real av2 package), converts both
-with `prepare_nuscenes` / `prepare_av2`, trains MapGR on a short schedule, evaluates its
+with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`), evaluates its
 predictions with `evaluate_map`, renders pictures with `mapdata show`, and prints where
 everything is. Each step is the same function call as its command line.
 """
@@ -17,10 +17,13 @@ from collections.abc import Callable
 from pathlib import Path
 
 from mapdata.cli import evaluate_map, prepare_av2, prepare_nuscenes, show, train_mapgr
+from mapdata.mapgr.presets import PRESETS
 from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_split
 from mapdata.synthetic.nuscenes import write_nuscenes
 
 NUSCENES_VERSION = "v1.0-mini"
+# The MapGR preset the demo trains: small enough to learn visibly in minutes on a CPU.
+DEMO_PRESET = "cpu-small"
 
 
 def _step(title: str, command: Callable[[list[str]], int], argv: list[str]) -> None:
@@ -51,7 +54,7 @@ def _write_datasets(out: Path, seed: int) -> tuple[Path, Path]:
     return nuscenes.root, av2_split.parent
 
 
-def run_demo(out: Path, steps: int, workers: int, seed: int) -> dict[str, Path]:
+def run_demo(out: Path, steps: int, workers: int, seed: int, threads: int = 0) -> dict[str, Path]:
     """Run every stage; returns the paths a user looks at next."""
     nuscenes_root, av2_root = _write_datasets(out, seed)
     caches = {
@@ -83,7 +86,7 @@ def run_demo(out: Path, steps: int, workers: int, seed: int) -> dict[str, Path]:
     )
     run_dir = out / "runs" / "mapgr"
     _step(
-        "train_mapgr (short CPU schedule)",
+        f"train_mapgr (preset {DEMO_PRESET}: {PRESETS[DEMO_PRESET].description})",
         train_mapgr.main,
         [
             "--data",
@@ -92,18 +95,15 @@ def run_demo(out: Path, steps: int, workers: int, seed: int) -> dict[str, Path]:
             str(caches["nuscenes_val"]),
             "--out",
             str(run_dir),
+            "--preset",
+            DEMO_PRESET,
             "--steps",
             str(steps),
             "--seed",
             str(seed),
-            "--val-every",
-            "0",
-            "--batch-size",
-            "4",
-            "--embed-dims",
-            "64",
-            "--grl-hidden",
-            "256",
+            "--threads",
+            str(threads),
+            "--overwrite",
         ],
     )
     predictions = sorted((run_dir / "predictions").glob("*.parquet"))[-1]
@@ -147,14 +147,35 @@ def run_demo(out: Path, steps: int, workers: int, seed: int) -> dict[str, Path]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="mapdata demo", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("mapdata-demo"))
-    parser.add_argument("--steps", type=int, default=150, help="MapGR training steps")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("mapdata-demo"),
+        help="output folder (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=PRESETS[DEMO_PRESET].steps,
+        help=f"MapGR training steps of the {DEMO_PRESET} preset (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=2, help="conversion processes (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of data and training (default: 0)"
+    )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=0,
+        help="torch CPU threads of the training; 0: one per core, 1 is faster on a busy machine "
+        "(default: 0)",
+    )
     args = parser.parse_args(argv)
     start = time.perf_counter()
     try:
-        paths = run_demo(args.out.resolve(), args.steps, args.workers, args.seed)
+        paths = run_demo(args.out.resolve(), args.steps, args.workers, args.seed, args.threads)
     except SystemExit as stop:
         print(f"demo stopped: a step failed with exit code {stop.code}", file=sys.stderr)
         return int(stop.code or 1)
@@ -165,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"demo done in {time.perf_counter() - start:.0f} s: nuScenes mini_val "
         f"mAP_2 {result['mAP_2']:.3f}, mAP_1 {result['mAP_1']:.3f} after {args.steps} steps "
-        "(a CPU smoke schedule: docs/mapgr.md has real ones)"
+        f"of the {DEMO_PRESET} preset (docs/mapgr.md has the paper-size schedule)"
     )
     return 0
 

@@ -8,17 +8,18 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+import torch
 
 from mapdata.cache.writer import CacheWriter
-from mapdata.mapgr.train import train
+from mapdata.mapgr.train import CHECKPOINT_NAME, train
 from mapdata.synthetic.cache_samples import synthetic_samples
-from mapdata.types import ALL_CLASS_NAMES
-from tests.mapgr_runs import GT_CONFIG, load_checkpoint, tiny_run
+from mapdata.types import ALL_CLASS_NAMES, GTConfig
+from tests.conftest import MAPGR_GT_CONFIG
 
 
 @pytest.mark.slow
-def test_four_class_cache_trains_a_four_class_model(tmp_path: Path) -> None:
-    config = replace(GT_CONFIG, classes=ALL_CLASS_NAMES)
+def test_four_class_cache_trains_a_four_class_model(tmp_path: Path, tiny_run) -> None:
+    config = replace(GTConfig(**MAPGR_GT_CONFIG), classes=ALL_CLASS_NAMES)
     cache = tmp_path / "cache"
     with CacheWriter(cache, config, "synthetic", "val") as writer:
         for sample in synthetic_samples(4, config, seed=1, counts=(2, 1, 2, 3), vertices=10):
@@ -26,7 +27,7 @@ def test_four_class_cache_trains_a_four_class_model(tmp_path: Path) -> None:
     run = tiny_run(cache, tmp_path / "run", steps=2, val_data=str(cache))
     result = train(run)
     assert result.steps == 2
-    state = load_checkpoint(tmp_path / "run")
+    state = torch.load(tmp_path / "run" / CHECKPOINT_NAME, weights_only=True)
     model = state["model"]
     for layer in range(run.model.num_layers):  # the last Linear of each layer's class head
         assert model[f"heads.{layer}.classify.3.weight"].shape[0] == 4

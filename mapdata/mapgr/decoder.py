@@ -65,6 +65,11 @@ class BEVSamplingAttention(nn.Module):
         return self.output(mixed)
 
 
+def _dropout(p: float) -> nn.Module:
+    """Dropout, or nothing at all when p = 0 (no mask drawn, the fast attention kernel)."""
+    return nn.Dropout(p) if p > 0 else nn.Identity()
+
+
 class DecoderLayer(nn.Module):
     """Decoupled self-attention, BEV sampling attention, FFN; post-norm as in DETR."""
 
@@ -87,11 +92,11 @@ class DecoderLayer(nn.Module):
         self.ffn = nn.Sequential(
             nn.Linear(embed_dims, ffn_dims),
             nn.ReLU(),
-            nn.Dropout(dropout),
+            _dropout(dropout),
             nn.Linear(ffn_dims, embed_dims),
         )
         self.norms = nn.ModuleList(nn.LayerNorm(embed_dims) for _ in range(4))
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = _dropout(dropout)
 
     def forward(
         self,
