@@ -12,7 +12,7 @@ with `PathLimitError` instead of exhausting memory (the converter names the log 
 
 from __future__ import annotations
 
-from collections.abc import Hashable
+from collections.abc import Hashable, Sequence
 
 from mapdata.errors import MapDataError
 
@@ -68,28 +68,36 @@ class LaneGraph:
         networkx's `all_simple_paths(graph, root, leaves)` order. Raises `PathLimitError` when
         there are more than `max_paths` paths.
         """
-        paths: list[list[int]] = []
-        is_leaf = [not succ for succ in self.successors]
-        for root in range(len(self.nodes)):
-            if self.in_degree[root]:
+        return root_to_leaf_paths(self.successors, self.in_degree, max_paths)
+
+
+def root_to_leaf_paths(
+    successors: Sequence[Sequence[int]], in_degree: Sequence[int], max_paths: int = MAX_PATHS
+) -> list[list[int]]:
+    """Every simple path from an in-degree-0 to an out-degree-0 node of a graph given as
+    ordered successor lists (node indices), in `LaneGraph.simple_paths_root_to_leaf` order."""
+    paths: list[list[int]] = []
+    is_leaf = [not succ for succ in successors]
+    for root in range(len(successors)):
+        if in_degree[root]:
+            continue
+        path = [root]
+        on_path = {root}
+        stack = [iter(successors[root])]
+        while stack:
+            child = next(stack[-1], None)
+            if child is None:
+                stack.pop()
+                on_path.discard(path.pop())
                 continue
-            path = [root]
-            on_path = {root}
-            stack = [iter(self.successors[root])]
-            while stack:
-                child = next(stack[-1], None)
-                if child is None:
-                    stack.pop()
-                    on_path.discard(path.pop())
-                    continue
-                if child in on_path:
-                    continue
-                if is_leaf[child]:
-                    if len(paths) == max_paths:
-                        raise PathLimitError(max_paths)
-                    paths.append([*path, child])
-                    continue
-                path.append(child)
-                on_path.add(child)
-                stack.append(iter(self.successors[child]))
-        return paths
+            if child in on_path:
+                continue
+            if is_leaf[child]:
+                if len(paths) == max_paths:
+                    raise PathLimitError(max_paths)
+                paths.append([*path, child])
+                continue
+            path.append(child)
+            on_path.add(child)
+            stack.append(iter(successors[child]))
+    return paths

@@ -15,12 +15,13 @@ numbered in the order those edges are added. Its paths are computed exactly, but
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from mapdata.converters.lane_graph import MAX_PATHS, LaneGraph
+from mapdata.converters.lane_graph import MAX_PATHS, root_to_leaf_paths
 
 GRID = 3  # decimals: vertices rounded to 1 mm
 
@@ -143,70 +144,115 @@ def centerline_paths(lanes: FrameLanes, max_paths: int = MAX_PATHS) -> list[np.n
     exit_node, members, run_end = _chains(passing, successor)
     position = np.empty(count, np.int64)
     position[members] = np.arange(len(members))
-    graph, via = _contracted(u, v, passing, exit_node)
-    interior: dict[int, list[int]] = {}
+    graph = _contracted(u, v, passing, exit_node)
+    node_paths = root_to_leaf_paths(graph.successors, graph.in_degree, max_paths)
+    if not node_paths:
+        return []
+    # Each path's vertices: its first node's own vertices, then per step the edge's chain
+    # (if any) and the next node's own vertices, gathered from `source` in one pass.
+    source = np.concatenate([members, np.arange(count)])
+    own_start = np.where(graph.keys < count, len(members) + graph.keys, 0)
+    own_length = np.ones(len(graph.keys), np.int64)
+    chain_node = graph.keys >= count
+    own_start[chain_node] = position[graph.keys[chain_node] - count]
+    own_length[chain_node] = run_end[graph.keys[chain_node] - count] - own_start[chain_node]
+    chain_edge = graph.chain_head >= 0
+    edge_start = np.zeros(len(graph.chain_head), np.int64)
+    edge_length = np.zeros(len(graph.chain_head), np.int64)
+    edge_start[chain_edge] = position[graph.chain_head[chain_edge]]
+    edge_length[chain_edge] = run_end[graph.chain_head[chain_edge]] - edge_start[chain_edge]
+    nodes_flat = np.fromiter(itertools.chain.from_iterable(node_paths), np.int64)
+    path_nodes = np.fromiter(map(len, node_paths), np.int64, len(node_paths))
+    step = np.ones(len(nodes_flat), bool)
+    step[np.cumsum(path_nodes[:-1])] = False  # the first node of a path has no step
+    step[0] = False
+    edge = graph.edge_of(nodes_flat[np.flatnonzero(step) - 1], nodes_flat[step])
+    piece_start = np.stack([np.zeros(len(nodes_flat), np.int64), own_start[nodes_flat]], 1)
+    piece_length = np.stack([np.zeros(len(nodes_flat), np.int64), own_length[nodes_flat]], 1)
+    piece_start[step, 0] = edge_start[edge]
+    piece_length[step, 0] = edge_length[edge]
+    piece_start, piece_length = piece_start.ravel(), piece_length.ravel()
+    total = np.cumsum(piece_length)
+    offsets = np.arange(total[-1]) - np.repeat(total - piece_length, piece_length)
+    vertices = source[np.repeat(piece_start, piece_length) + offsets]
+    xy = node_xy[vertices]
+    path_end = total[2 * np.cumsum(path_nodes) - 1]
+    return [xy[a:b] for a, b in zip([0, *path_end[:-1].tolist()], path_end.tolist(), strict=True)]
 
-    def chain(head: int) -> list[int]:
-        if head not in interior:
-            interior[head] = members[position[head] : run_end[head]].tolist()
-        return interior[head]
 
-    keys = graph.nodes
-    result: list[np.ndarray] = []
-    for path in graph.simple_paths_root_to_leaf(max_paths):
-        vertices: list[int] = []
-        previous = None
-        for index in path:
-            key: int = keys[index]  # type: ignore[assignment]
-            if key < 0:
-                vertices.extend(chain(~key))
-                continue
-            head = via.get((previous, key)) if previous is not None else None
-            if head is not None:
-                vertices.extend(chain(head))
-            vertices.append(key)
-            previous = key
-        result.append(node_xy[vertices])
-    return result
+@dataclass(frozen=True)
+class ContractedGraph:
+    """The contracted graph with insertion-ordered nodes and successors (`LaneGraph` order).
+
+    `keys` [N] is each node's key: a non-pass node of the full graph (< count), or count +
+    head for a chain that keeps a node of its own; `chain_head` [E] the chain an edge runs
+    along (-1: none); `edge_key` [E] sorted tail * N + head keys of the edges, `edge_row` their
+    rows.
+    """
+
+    keys: np.ndarray
+    successors: list[list[int]]
+    in_degree: list[int]
+    chain_head: np.ndarray
+    edge_key: np.ndarray
+    edge_row: np.ndarray
+
+    def edge_of(self, tails: np.ndarray, heads: np.ndarray) -> np.ndarray:
+        """The edge row of each (tail, head) node pair (edges that exist)."""
+        found = np.searchsorted(self.edge_key, tails * len(self.keys) + heads)
+        return self.edge_row[found]
 
 
 def _contracted(
     u: np.ndarray, v: np.ndarray, passing: np.ndarray, exit_node: np.ndarray
-) -> tuple[LaneGraph, dict[tuple[int, int], int]]:
-    """The graph on the non-pass nodes (keys >= 0) with each chain as an edge b -> exit.
+) -> ContractedGraph:
+    """The graph on the non-pass nodes with each chain as an edge b -> exit.
 
     Where one node has several routes to the same node (chains or a direct edge), each chain
-    among them keeps a node of its own (key ~head) so the routes stay distinct. Returns the
-    graph and the chain head of every chain edge (b, exit).
+    among them keeps a node of its own (b -> chain -> exit) so the routes stay distinct. Edges
+    are added row by row (tail-sorted, stable), nodes numbered by first appearance, as
+    `LaneGraph.add_edge` would.
     """
+    count = len(passing)
     by_tail = np.argsort(u, kind="stable")
     tails, heads = u[by_tail], v[by_tail]
     keep = ~passing[tails]
     tails, heads = tails[keep], heads[keep]
     chained = passing[heads]
     targets = np.where(chained, exit_node[heads], heads)
-    pair = tails * len(passing) + targets
+    pair = tails * count + targets
     _, inverse, counts = np.unique(pair, return_inverse=True, return_counts=True)
     own_node = chained & (counts[inverse] > 1)
-    graph = LaneGraph()
-    via: dict[tuple[int, int], int] = {}
-    rows = zip(
-        tails.tolist(),
-        heads.tolist(),
-        targets.tolist(),
-        chained.tolist(),
-        own_node.tolist(),
-        strict=True,
+    repeats = 1 + own_node
+    row = np.repeat(np.arange(len(tails)), repeats)
+    second = np.zeros(len(row), bool)  # the chain -> exit edge of a chain with its own node
+    second[np.cumsum(repeats)[own_node] - 1] = True
+    own = own_node[row]
+    tail_key = np.where(second, count + heads[row], tails[row])
+    head_key = np.where(own & ~second, count + heads[row], targets[row])
+    chain_head = np.where(chained[row] & ~own, heads[row], -1)
+    key_sequence = np.stack([tail_key, head_key], 1).ravel()
+    keys, first, inverse = np.unique(key_sequence, return_index=True, return_inverse=True)
+    rank = np.empty(len(keys), np.int64)
+    rank[np.argsort(first)] = np.arange(len(keys))
+    ends = rank[inverse].reshape(-1, 2)
+    size = len(keys)
+    edge_key = ends[:, 0] * size + ends[:, 1]
+    _, first_edge = np.unique(edge_key, return_index=True)  # a repeated edge changes nothing
+    first_edge.sort()
+    ends, chain_head, edge_key = ends[first_edge], chain_head[first_edge], edge_key[first_edge]
+    by_node = np.argsort(ends[:, 0], kind="stable")
+    bounds = np.searchsorted(ends[by_node, 0], np.arange(size + 1)).tolist()
+    successor_list = ends[by_node, 1].tolist()
+    sorted_keys = np.argsort(edge_key)
+    return ContractedGraph(
+        keys=keys[np.argsort(rank)],
+        successors=[successor_list[a:b] for a, b in itertools.pairwise(bounds)],
+        in_degree=np.bincount(ends[:, 1], minlength=size).tolist(),
+        chain_head=chain_head,
+        edge_key=edge_key[sorted_keys],
+        edge_row=sorted_keys,
     )
-    for tail, head, target, is_chain, is_own in rows:
-        if is_own:
-            graph.add_edge(tail, ~head)
-            graph.add_edge(~head, target)
-        else:
-            graph.add_edge(tail, target)
-            if is_chain:
-                via[(tail, target)] = head
-    return graph, via
 
 
 def frame_lanes(
