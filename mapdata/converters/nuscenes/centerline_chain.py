@@ -135,11 +135,14 @@ def centerline_paths(lanes: FrameLanes, max_paths: int = MAX_PATHS) -> list[np.n
     _, first = np.unique(u * count + v, return_index=True)
     first.sort()
     u, v = u[first], v[first]
-    out_degree = np.bincount(u, minlength=count)
-    in_degree = np.bincount(v, minlength=count)
+    # Self-loops (a record's end on the next one's start) never extend a simple path: a node
+    # with one other predecessor and one other successor passes whether it has one or not (it
+    # is never a root or a leaf either way).
+    real = u != v
+    out_degree = np.bincount(u[real], minlength=count)
+    in_degree = np.bincount(v[real], minlength=count)
     successor = np.arange(count)
-    successor[u] = v  # the only successor where out-degree is 1
-    # A node whose only edges are a self-loop passes too: it is unreachable, so harmless.
+    successor[u[real]] = v[real]  # the only other successor where out-degree is 1
     passing = (in_degree == 1) & (out_degree == 1)
     exit_node, members, run_end = _chains(passing, successor)
     position = np.empty(count, np.int64)
