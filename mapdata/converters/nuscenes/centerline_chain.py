@@ -6,11 +6,15 @@ record to this record's start and from this end to each kept outgoing record's s
 numbered in the order those edges are added. Its paths are computed exactly, but fast:
 
 * node numbering and edge de-duplication are numpy sorts over all vertices at once;
-* runs of pass-through nodes (in- and out-degree 1) become one chain node each,
-  so the shared `LaneGraph` walks only the junction structure. A chain can only be entered from
-  the node before it, so a path is simple in the contracted graph exactly when it is simple in
-  the full one, and roots, leaves and successor order are unchanged: the walk yields the same
-  paths in the same order as on the full graph.
+* runs of pass-through nodes (in- and out-degree 1 not counting a self-loop, which never
+  extends a simple path: a record's end on the next record's start is one) become one chain
+  node each, so the shared walk (`lane_graph.root_to_leaf_paths`, `LaneGraph`'s order) sees
+  only the junction structure. A chain can only be entered from the node before it, so a path
+  is simple in the contracted graph exactly when it is simple in the full one, and roots,
+  leaves and successor order are unchanged: the walk yields the same paths in the same order
+  as on the full graph;
+* the contracted graph is built with numpy (nodes numbered by first appearance, as
+  `LaneGraph.add_edge` would) and the paths' vertices are gathered in one indexing pass.
 """
 
 from __future__ import annotations
