@@ -14,7 +14,6 @@ clock or (`--clock cpu`) the process's CPU time; the table shows the median over
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -24,7 +23,11 @@ import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
+from benchlib import bench_parser, parse_args, run
+
 from mapdata.mapgr.presets import PRESETS
+
+QUICK_ARGS = ("--repeats", "1", "--steps", "4", "--threads", "1", "--clock", "cpu")
 
 # Model configurations to time (ModelConfig fields; both trees know them).
 CONFIGS: dict[str, dict[str, object]] = {
@@ -91,7 +94,7 @@ def time_once(
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = bench_parser(__doc__, QUICK_ARGS)
     parser.add_argument(
         "--old", type=Path, help="source tree of the old commit (default: time this tree only)"
     )
@@ -107,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         "(use with --threads 1) (default: %(default)s)",
     )
     parser.add_argument("--json", type=Path, help="also write the results as JSON")
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv, QUICK_ARGS)
     trees = {"new": args.new.resolve()}
     if args.old is not None:
         trees = {"old": args.old.resolve(), **trees}
@@ -156,4 +159,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run(main)
