@@ -2,9 +2,10 @@
 
 Writes a synthetic nuScenes dataset (official layout, loaded by the real devkit) and a
 synthetic Argoverse 2 split (sensor layout, read with the real av2 package), converts both
-with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`), evaluates its
-predictions with `evaluate_map`, renders pictures with `mapdata show`, and prints where
-everything is. Each step is the same function call as its command line.
+with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`) with the demo's
+overrides (`DEMO_TRAIN_OPTIONS`), evaluates its predictions with `evaluate_map`, renders pictures
+with `mapdata show`, and prints where everything is. Each step is the same function call as its
+command line.
 """
 
 from __future__ import annotations
@@ -24,6 +25,12 @@ from mapdata.synthetic.nuscenes import write_nuscenes
 NUSCENES_VERSION = "v1.0-mini"
 # The MapGR preset the demo trains: small enough to learn visibly in minutes on a CPU.
 DEMO_PRESET = "cpu-small"
+# The demo's train_mapgr options over the preset (the ablation keeps the preset as it is): the
+# clean cached mask as input (the degradation's instance dropout teaches lines where the mask
+# shows none) and a lower peak lr, best of 1e-3 ... 4e-3 on clean input (docs/mapgr.md).
+DEMO_TRAIN_OPTIONS = ("--no-degrade", "--lr", "1.5e-3")
+# The nuScenes mini_val frame the demo pictures: one with pedestrian crossings.
+DEMO_PICTURE_INDEX = 20
 
 
 def _step(title: str, command: Callable[[list[str]], int], argv: list[str]) -> None:
@@ -86,7 +93,8 @@ def run_demo(out: Path, steps: int, workers: int, seed: int, threads: int = 0) -
     )
     run_dir = out / "runs" / "mapgr"
     _step(
-        f"train_mapgr (preset {DEMO_PRESET}: {PRESETS[DEMO_PRESET].description})",
+        f"train_mapgr (preset {DEMO_PRESET}: {PRESETS[DEMO_PRESET].description}; "
+        f"demo options {' '.join(DEMO_TRAIN_OPTIONS)})",
         train_mapgr.main,
         [
             "--data",
@@ -104,6 +112,7 @@ def run_demo(out: Path, steps: int, workers: int, seed: int, threads: int = 0) -
             "--threads",
             str(threads),
             "--overwrite",
+            *DEMO_TRAIN_OPTIONS,
         ],
     )
     predictions = sorted((run_dir / "predictions").glob("*.parquet"))[-1]
@@ -122,13 +131,13 @@ def run_demo(out: Path, steps: int, workers: int, seed: int, threads: int = 0) -
         [
             str(caches["nuscenes_val"]),
             "--index",
-            "0",
+            str(DEMO_PICTURE_INDEX),
             "--pred",
             str(predictions),
             "--score-threshold",
             "0.1",
             "--out",
-            str(pictures / "nuscenes_val_0_pred.png"),
+            str(pictures / f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png"),
         ],
     )
     _step(
@@ -186,7 +195,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"demo done in {time.perf_counter() - start:.0f} s: nuScenes mini_val "
         f"mAP_2 {result['mAP_2']:.3f}, mAP_1 {result['mAP_1']:.3f} after {args.steps} steps "
-        f"of the {DEMO_PRESET} preset (docs/mapgr.md has the paper-size schedule)"
+        f"of the {DEMO_PRESET} preset with {' '.join(DEMO_TRAIN_OPTIONS)} "
+        "(docs/mapgr.md has the paper-size schedule)"
     )
     return 0
 
