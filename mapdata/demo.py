@@ -29,6 +29,9 @@ DEMO_PRESET = "cpu-small"
 # clean cached mask as input (the degradation's instance dropout teaches lines where the mask
 # shows none) and a lower peak lr, best of 1e-3 ... 4e-3 on clean input (docs/mapgr.md).
 DEMO_TRAIN_OPTIONS = ("--no-degrade", "--lr", "1.5e-3")
+# Training steps: 1,200 reach mAP_2 0.515 on mini_val (1,000: 0.498) in about four minutes of
+# one core (docs/mapgr.md).
+DEMO_STEPS = 1200
 # The nuScenes mini_val frame the demo pictures: one with pedestrian crossings.
 DEMO_PICTURE_INDEX = 20
 
@@ -165,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--steps",
         type=int,
-        default=PRESETS[DEMO_PRESET].steps,
+        default=DEMO_STEPS,
         help=f"MapGR training steps of the {DEMO_PRESET} preset (default: %(default)s)",
     )
     parser.add_argument(
@@ -177,9 +180,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--threads",
         type=int,
-        default=0,
-        help="torch CPU threads of the training; 0: one per core, 1 is faster on a busy machine "
-        "(default: 0)",
+        default=1,
+        help="torch CPU threads of the training; 0: one per core. One thread is the measured "
+        "setting (deterministic, and faster on a busy machine) (default: %(default)s)",
     )
     args = parser.parse_args(argv)
     start = time.perf_counter()
