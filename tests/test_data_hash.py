@@ -20,6 +20,8 @@ from tests.reference.hashing import cache_data_hash
 AV2_FIXTURE_HASH = "24c90cc2bfabe5249c65c2d6efa8358b55da97dc584bdc2ba050b59370f63db8"
 NUSCENES_SYNTHETIC_HASH = "a1b8e86babc9e9bea230bb1be47e8276135571862c34d04dd310a76bfaaa3ecd"
 AV2_SYNTHETIC_HASH = "f6d5de69f723784708fac75b3e0b9c2c84f05841855bc78ec27d44350ab6083b"
+# Pinned from main at 584ab39 (before the batched centerline chaining of issue 15).
+NUSCENES_CENTERLINE_HASH = "c0dbdb2650385b1b1a535b8b771096472caf131993f6dff8f32463f05f5d600d"
 
 
 @pytest.mark.fixtures
@@ -45,6 +47,22 @@ def test_synthetic_nuscenes_conversion_is_pinned(tmp_path: Path) -> None:
     argv += ["--out", str(out), "--workers", "1", "--shard-size", "16"]
     assert prepare_nuscenes(argv) == 0
     assert cache_data_hash(out) == NUSCENES_SYNTHETIC_HASH
+
+
+@pytest.mark.slow  # writes and converts a synthetic nuScenes dataset with lanes (~2 s)
+def test_synthetic_nuscenes_four_class_conversion_is_pinned(tmp_path: Path) -> None:
+    from mapdata.synthetic.nuscenes import write_nuscenes
+
+    root = tmp_path / "nus"
+    write_nuscenes(
+        root, num_scenes=6, samples_per_scene=8, seed=21, mask_resolution=None, lane_connectors=True
+    )
+    out = tmp_path / "cache"
+    argv = ["--root", str(root), "--version", "v1.0-mini", "--split", "mini_train"]
+    argv += ["--out", str(out), "--workers", "1", "--shard-size", "16"]
+    argv += ["--classes", "divider,ped_crossing,boundary,centerline"]
+    assert prepare_nuscenes(argv) == 0
+    assert cache_data_hash(out) == NUSCENES_CENTERLINE_HASH
 
 
 def test_synthetic_av2_sensor_conversion_is_pinned(tmp_path: Path) -> None:

@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 from nuscenes.map_expansion.map_api import NuScenesMap
 
 from mapdata.converters.nuscenes import centerline_index
-from mapdata.converters.nuscenes.centerline_chain import centerline_paths, frame_lanes
+from mapdata.converters.nuscenes.centerline_chain import FrameLanes, centerline_paths
 from mapdata.converters.nuscenes.map_index import MapIndex
 from mapdata.errors import InputError
 from mapdata.geometry import Frame
@@ -166,11 +166,11 @@ def _networkx_paths(
     return [np.array(p) for root in roots for p in nx.all_simple_paths(graph, root, leaves)]
 
 
-@settings(max_examples=300, deadline=None)
-@given(data=st.data(), records=st.integers(1, 6))
-def test_property_contracted_chaining_equals_networkx(data, records) -> None:
-    """Random records on a 4 x 4 grid of vertices (so lines share, cross and loop), random links:
-    the contracted walk yields networkx's paths, in its order."""
+Links = list[tuple[list[int], list[int]]]
+
+
+def _random_frame(data: st.DataObject, records: int) -> tuple[list[np.ndarray], list[int], Links]:
+    """Records on a 4 x 4 grid of vertices (so lines share, cross and loop), random links."""
     point = st.tuples(st.integers(0, 3), st.integers(0, 3))
     parts: list[np.ndarray] = []
     record_of_part: list[int] = []
@@ -180,27 +180,75 @@ def test_property_contracted_chaining_equals_networkx(data, records) -> None:
             parts.append(np.array(line, dtype=np.float64) * 1.5)
             record_of_part.append(record)
     others = st.lists(st.integers(0, records - 1), max_size=3)
-    links = [(data.draw(others), data.draw(others)) for _ in range(records)]
-    lanes = frame_lanes(
-        np.concatenate(parts),
-        np.repeat(np.arange(len(parts)), [len(p) for p in parts]),
-        np.array(record_of_part),
-        [preds for preds, _ in links],
-        [succs for _, succs in links],
+    return parts, record_of_part, [(data.draw(others), data.draw(others)) for _ in range(records)]
+
+
+def _frame_lanes(frames: list[tuple[list[np.ndarray], list[int], Links]]) -> FrameLanes:
+    """The chaining input of a batch of frames given as per-frame parts, records and links."""
+    parts = [part for frame_parts, _, _ in frames for part in frame_parts]
+    offsets = np.cumsum([0, *(len(links) for _, _, links in frames)])
+    record_of_part = [
+        offset + r for (_, rs, _), offset in zip(frames, offsets[:-1], strict=True) for r in rs
+    ]
+    incoming = [
+        (offset + pred, offset + record)
+        for (_, _, links), offset in zip(frames, offsets[:-1], strict=True)
+        for record, (preds, _) in enumerate(links)
+        for pred in preds
+    ]
+    outgoing = [
+        (offset + record, offset + succ)
+        for (_, _, links), offset in zip(frames, offsets[:-1], strict=True)
+        for record, (_, succs) in enumerate(links)
+        for succ in succs
+    ]
+    return FrameLanes(
+        coords=np.concatenate(parts),
+        part_of=np.repeat(np.arange(len(parts)), [len(p) for p in parts]),
+        record_of_part=np.array(record_of_part, np.int64),
+        frame_of_record=np.repeat(np.arange(len(frames)), [len(links) for _, _, links in frames]),
+        incoming=np.array(incoming, np.int64).reshape(-1, 2),
+        outgoing=np.array(outgoing, np.int64).reshape(-1, 2),
+        frames=len(frames),
     )
-    ours = centerline_paths(lanes)
-    expected = _networkx_paths(parts, record_of_part, links)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), records=st.integers(1, 6))
+def test_property_contracted_chaining_equals_networkx(data, records) -> None:
+    """Random records and links: the contracted walk yields networkx's paths, in its order."""
+    frame = _random_frame(data, records)
+    [ours] = centerline_paths(_frame_lanes([frame]))
+    expected = _networkx_paths(*frame)
     assert len(ours) == len(expected)
     for mine, theirs in zip(ours, expected, strict=True):
         np.testing.assert_array_equal(mine, theirs)
 
 
+@settings(max_examples=100, deadline=None)
+@given(data=st.data(), records=st.lists(st.integers(1, 5), min_size=2, max_size=5))
+def test_property_a_batch_of_frames_is_each_frame_alone(data, records) -> None:
+    """Frames chained in one batch (the same vertices in several frames are different nodes)
+    give each frame the paths it has alone."""
+    frames = [_random_frame(data, count) for count in records]
+    batched = centerline_paths(_frame_lanes(frames))
+    assert len(batched) == len(frames)
+    for frame, paths in zip(frames, batched, strict=True):
+        [alone] = centerline_paths(_frame_lanes([frame]))
+        assert len(paths) == len(alone)
+        for mine, theirs in zip(paths, alone, strict=True):
+            np.testing.assert_array_equal(mine, theirs)
+
+
 def test_path_bound_names_the_sample(city, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The bound holds per frame of a scene's batch; the error names the frame past it."""
     _, index, lane_points = city
-    frame = Frame.from_pose(_pose(*lane_points[100], 0.3))
+    lanes = Frame.from_pose(_pose(*lane_points[100], 0.3))
+    away = Frame.from_pose(_pose(*(lane_points.min(axis=0) - 1000.0), 0.0))
+    assert len(_centerlines(index, [lanes])[0]) > 1
     monkeypatch.setattr(centerline_index, "MAX_PATHS", 1)
-    with pytest.raises(InputError, match=r"\[sample0\].*more than 1 root-to-leaf lane paths"):
-        _centerlines(index, [frame])
+    with pytest.raises(InputError, match=r"\[sample1\].*more than 1 root-to-leaf lane paths"):
+        _centerlines(index, [away, lanes])
 
 
 def test_bad_records_are_skipped_counted_and_named(tmp_path: Path, caplog) -> None:

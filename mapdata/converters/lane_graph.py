@@ -20,10 +20,12 @@ MAX_PATHS = 100_000
 
 
 class PathLimitError(MapDataError):
-    """A graph has more root-to-leaf simple paths than the bound allows."""
+    """A graph has more root-to-leaf simple paths than the bound allows (`frame`: which
+    frame of a batch, where the caller walks several)."""
 
-    def __init__(self, max_paths: int) -> None:
+    def __init__(self, max_paths: int, frame: int | None = None) -> None:
         self.max_paths = max_paths
+        self.frame = frame
         super().__init__(f"more than {max_paths} root-to-leaf lane paths (MAX_PATHS)")
 
 
@@ -72,13 +74,19 @@ class LaneGraph:
 
 
 def root_to_leaf_paths(
-    successors: Sequence[Sequence[int]], in_degree: Sequence[int], max_paths: int = MAX_PATHS
+    successors: Sequence[Sequence[int]],
+    in_degree: Sequence[int],
+    max_paths: int = MAX_PATHS,
+    roots: range | None = None,
 ) -> list[list[int]]:
     """Every simple path from an in-degree-0 to an out-degree-0 node of a graph given as
-    ordered successor lists (node indices), in `LaneGraph.simple_paths_root_to_leaf` order."""
+    ordered successor lists (node indices), in `LaneGraph.simple_paths_root_to_leaf` order.
+
+    `roots` limits the walk to the paths starting in that node range (one component of a
+    graph whose components are numbered one after another); `max_paths` bounds those.
+    """
     paths: list[list[int]] = []
-    is_leaf = [not succ for succ in successors]
-    for root in range(len(successors)):
+    for root in range(len(successors)) if roots is None else roots:
         if in_degree[root]:
             continue
         path = [root]
@@ -92,7 +100,7 @@ def root_to_leaf_paths(
                 continue
             if child in on_path:
                 continue
-            if is_leaf[child]:
+            if not successors[child]:
                 if len(paths) == max_paths:
                     raise PathLimitError(max_paths)
                 paths.append([*path, child])

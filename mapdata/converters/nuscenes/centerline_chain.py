@@ -1,10 +1,13 @@
-"""Chaining of one frame's clipped lane centerlines into root-to-leaf paths (GT_SPEC nuScenes 4).
+"""Chaining of frames' clipped lane centerlines into root-to-leaf paths (GT_SPEC nuScenes 4).
 
-The rule's graph has a node per vertex rounded to 1 mm (GT frame), an edge along each
+Each frame's graph has a node per vertex rounded to 1 mm (GT frame), an edge along each
 consecutive vertex pair of every clipped part, and an edge from the end of each kept incoming
 record to this record's start and from this end to each kept outgoing record's start; nodes are
 numbered in the order those edges are added. Its paths are computed exactly, but fast:
 
+* a scene's frames are chained in one batch: their graphs are disjoint parts of one graph
+  (a node key includes the frame), numbered frame by frame, so every numpy step below runs
+  once per batch and a frame's paths are those of its graph alone;
 * node numbering and edge de-duplication are numpy sorts over all vertices at once;
 * runs of pass-through nodes (in- and out-degree 1 not counting a self-loop, which never
   extends a simple path: a record's end on the next record's start is one) become one chain
@@ -20,61 +23,77 @@ numbered in the order those edges are added. Its paths are computed exactly, but
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from mapdata.converters.lane_graph import MAX_PATHS, root_to_leaf_paths
+from mapdata.converters.lane_graph import MAX_PATHS, PathLimitError, root_to_leaf_paths
 
 GRID = 3  # decimals: vertices rounded to 1 mm
 
 
 @dataclass(frozen=True)
 class FrameLanes:
-    """One frame's kept centerline records, in rule order, as their clipped parts' vertices.
+    """The kept centerline records of a batch of frames (each frame its own graph), rule order.
 
-    `coords` [V, 2] holds all vertices (GT frame) record by record, part by part; `part_of`
-    [V] the part of each vertex; `record_of_part` [P] the position of each part's record;
-    `links` the (tail record, head record) positions of every kept incoming/outgoing link,
-    in insertion order: per record, its incoming links, then its outgoing links.
-    `link_owner` [L] the record whose turn adds each link, `link_kind` 1 incoming, 2 outgoing.
+    `coords` [V, 2] holds all vertices (each in its frame's GT frame) record by record, part
+    by part; `part_of` [V] the part of each vertex, `record_of_part` [P] the record of each
+    part and `frame_of_record` [R] the frame of each record (all three non-decreasing);
+    `incoming` [Li, 2] the kept (predecessor, record) links and `outgoing` [Lo, 2] the kept
+    (record, successor) links, each grouped by record in the order of the record's link list.
+    `frames` is the batch size (frames without records have no paths).
     """
 
     coords: np.ndarray
     part_of: np.ndarray
     record_of_part: np.ndarray
-    links: np.ndarray  # [L, 2] int
-    link_owner: np.ndarray  # [L] int
-    link_kind: np.ndarray  # [L] int
+    frame_of_record: np.ndarray
+    incoming: np.ndarray
+    outgoing: np.ndarray
+    frames: int
 
 
 def _edges(lanes: FrameLanes) -> tuple[np.ndarray, np.ndarray]:
-    """Tail and head vertex of every edge, in the order the rule adds them (repeats kept)."""
+    """Tail and head vertex of every edge, in the order the rule adds them (repeats kept):
+    record by record, its parts' vertex pairs, then its incoming, then its outgoing links."""
     part_of = lanes.part_of
     inner = np.flatnonzero(part_of[1:] == part_of[:-1])
-    record_of_vertex = lanes.record_of_part[part_of]
-    first_part = np.searchsorted(lanes.record_of_part, np.arange(lanes.record_of_part[-1] + 2))
+    first_part = np.searchsorted(lanes.record_of_part, np.arange(len(lanes.frame_of_record) + 1))
     vertex_of_part = np.searchsorted(part_of, np.arange(len(lanes.record_of_part) + 1))
     start = vertex_of_part[first_part[:-1]]  # first vertex of each record's first part
     end = vertex_of_part[first_part[1:]] - 1  # last vertex of its last part
-    tails = np.concatenate([inner, end[lanes.links[:, 0]]]).astype(np.int64)
-    heads = np.concatenate([inner + 1, start[lanes.links[:, 1]]]).astype(np.int64)
-    owner = np.concatenate([record_of_vertex[inner], lanes.link_owner])
-    kind = np.concatenate([np.zeros(len(inner), np.int64), lanes.link_kind])
-    sequence = np.arange(len(tails))
-    order = np.lexsort((sequence, kind, owner))
+    incoming, outgoing = lanes.incoming, lanes.outgoing
+    tails = np.concatenate([inner, end[incoming[:, 0]], end[outgoing[:, 0]]])
+    heads = np.concatenate([inner + 1, start[incoming[:, 1]], start[outgoing[:, 1]]])
+    turn = np.concatenate(  # record * 3 + (0 own vertices, 1 incoming, 2 outgoing)
+        [
+            3 * lanes.record_of_part[part_of[inner]],
+            3 * incoming[:, 1] + 1,
+            3 * outgoing[:, 0] + 2,
+        ]
+    )
+    order = np.argsort(turn, kind="stable")
     return tails[order], heads[order]
 
 
-def _node_ids(millimetres: np.ndarray, visits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _node_ids(
+    millimetres: np.ndarray, frame_of_vertex: np.ndarray, frames: int, visits: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Node of every vertex (numbered by first visit) and the first vertex of each node.
 
-    `millimetres` [V, 2] are the vertices on the 1 mm grid as integers (exact keys).
+    `millimetres` [V, 2] are the vertices on the 1 mm grid as integers (exact keys); vertices
+    of different frames are different nodes.
     """
     low = millimetres.min(axis=0)
-    span = int(millimetres[:, 1].max() - low[1]) + 1
-    key = (millimetres[:, 0] - low[0]) * span + (millimetres[:, 1] - low[1])
+    span = millimetres.max(axis=0) - low + 1
+    if frames * int(span[0]) * int(span[1]) >= 2**62:
+        raise ValueError(
+            f"{frames} frames over a {span[0]} x {span[1]} mm extent do not fit int64 vertex "
+            "keys: chain fewer frames at once"
+        )
+    key = (frame_of_vertex * span[0] + (millimetres[:, 0] - low[0])) * span[1] + (
+        millimetres[:, 1] - low[1]
+    )
     _, group = np.unique(key, return_inverse=True)
     groups_by_visit, first_visit = np.unique(group[visits], return_index=True)
     rank = np.full(int(group.max()) + 1, -1, np.int64)
@@ -122,17 +141,26 @@ def _chains(
     return exit_node, members, run_end
 
 
-def centerline_paths(lanes: FrameLanes, max_paths: int = MAX_PATHS) -> list[np.ndarray]:
-    """Every root-to-leaf simple path of the frame's graph, as [K, 2] vertices (1 mm grid)."""
+def centerline_paths(lanes: FrameLanes, max_paths: int = MAX_PATHS) -> list[list[np.ndarray]]:
+    """Every root-to-leaf simple path of each frame's graph, as [K, 2] vertices (1 mm grid).
+
+    The frames' graphs are disjoint parts of one graph whose nodes are numbered frame by
+    frame, so one pass of numpy calls serves the whole batch and each frame's paths are the
+    ones (and in the order) its graph alone would give. More than `max_paths` paths in one
+    frame raise `PathLimitError` with that frame's index.
+    """
     if not len(lanes.coords):
-        return []
+        return [[] for _ in range(lanes.frames)]
     # np.round(x, 3) is rint(x * 1000) / 1000: the integers are exact keys of the rounded
     # vertices (and -0.0 and 0.0 share one, as in a dict of tuples).
     millimetres = np.rint(lanes.coords * 10.0**GRID)
     rounded = millimetres / 10.0**GRID
+    frame_of_vertex = lanes.frame_of_record[lanes.record_of_part[lanes.part_of]]
     tails, heads = _edges(lanes)
     visits = np.stack([tails, heads], axis=1).ravel()
-    node_of_vertex, node_vertex = _node_ids(millimetres.astype(np.int64), visits)
+    node_of_vertex, node_vertex = _node_ids(
+        millimetres.astype(np.int64), frame_of_vertex, lanes.frames, visits
+    )
     node_xy = rounded[node_vertex]
     count = len(node_vertex)
     u, v = node_of_vertex[tails], node_of_vertex[heads]
@@ -152,9 +180,11 @@ def centerline_paths(lanes: FrameLanes, max_paths: int = MAX_PATHS) -> list[np.n
     position = np.empty(count, np.int64)
     position[members] = np.arange(len(members))
     graph = _contracted(u, v, passing, exit_node)
-    node_paths = root_to_leaf_paths(graph.successors, graph.in_degree, max_paths)
+    node_paths, paths_per_frame = _walk(
+        graph, frame_of_vertex[node_vertex], count, lanes.frames, max_paths
+    )
     if not node_paths:
-        return []
+        return [[] for _ in range(lanes.frames)]
     # Each path's vertices: its first node's own vertices, then per step the edge's chain
     # (if any) and the next node's own vertices, gathered from `source` in one pass.
     source = np.concatenate([members, np.arange(count)])
@@ -183,8 +213,32 @@ def centerline_paths(lanes: FrameLanes, max_paths: int = MAX_PATHS) -> list[np.n
     offsets = np.arange(total[-1]) - np.repeat(total - piece_length, piece_length)
     vertices = source[np.repeat(piece_start, piece_length) + offsets]
     xy = node_xy[vertices]
-    path_end = total[2 * np.cumsum(path_nodes) - 1]
-    return [xy[a:b] for a, b in zip([0, *path_end[:-1].tolist()], path_end.tolist(), strict=True)]
+    path_end = total[2 * np.cumsum(path_nodes) - 1].tolist()
+    paths = [xy[a:b] for a, b in zip([0, *path_end[:-1]], path_end, strict=True)]
+    bounds = np.cumsum([0, *paths_per_frame]).tolist()
+    return [paths[a:b] for a, b in itertools.pairwise(bounds)]
+
+
+def _walk(
+    graph: ContractedGraph, frame_of_node: np.ndarray, count: int, frames: int, max_paths: int
+) -> tuple[list[list[int]], list[int]]:
+    """The contracted graph's paths, frame by frame (its nodes are numbered frame by frame),
+    and the number of paths of each frame; the bound holds per frame."""
+    keys = graph.keys
+    frame_of_key = frame_of_node[np.where(keys < count, keys, keys - count)]
+    bounds = np.searchsorted(frame_of_key, np.arange(frames + 1)).tolist()
+    node_paths: list[list[int]] = []
+    paths_per_frame: list[int] = []
+    for frame, (first, stop) in enumerate(itertools.pairwise(bounds)):
+        try:
+            found = root_to_leaf_paths(
+                graph.successors, graph.in_degree, max_paths, range(first, stop)
+            )
+        except PathLimitError:
+            raise PathLimitError(max_paths, frame) from None
+        node_paths.extend(found)
+        paths_per_frame.append(len(found))
+    return node_paths, paths_per_frame
 
 
 @dataclass(frozen=True)
@@ -259,38 +313,4 @@ def _contracted(
         chain_head=chain_head,
         edge_key=edge_key[sorted_keys],
         edge_row=sorted_keys,
-    )
-
-
-def frame_lanes(
-    coords: np.ndarray,
-    part_of: np.ndarray,
-    record_of_part: np.ndarray,
-    incoming: Sequence[Sequence[int]],
-    outgoing: Sequence[Sequence[int]],
-) -> FrameLanes:
-    """A frame's chaining input from its parts' vertices and its records' links (positions
-    among the kept records; links to records not kept must already be dropped)."""
-    tails: list[int] = []
-    heads: list[int] = []
-    owners: list[int] = []
-    kinds: list[int] = []
-    for record, (preds, succs) in enumerate(zip(incoming, outgoing, strict=True)):
-        for pred in preds:
-            tails.append(pred)
-            heads.append(record)
-            owners.append(record)
-            kinds.append(1)
-        for succ in succs:
-            tails.append(record)
-            heads.append(succ)
-            owners.append(record)
-            kinds.append(2)
-    return FrameLanes(
-        coords=np.asarray(coords, np.float64),
-        part_of=np.asarray(part_of, np.int64),
-        record_of_part=np.asarray(record_of_part, np.int64),
-        links=np.array([tails, heads], np.int64).T.reshape(-1, 2),
-        link_owner=np.array(owners, np.int64),
-        link_kind=np.array(kinds, np.int64),
     )

@@ -4,8 +4,9 @@ GT_SPEC "nuScenes rules" 4. Once per map: the `lane_connector` then `lane` recor
 their polygons (validated once, indexed in an STRtree), every lane's devkit discretization
 (`discretize_lanes`, 0.5 m, 2D, rounded to 1 mm in global coordinates) and its incoming and
 outgoing records (`get_incoming_lane_ids` / `get_outgoing_lane_ids`). Per scene: one patch
-query, one move and one rectangle clip per frame over the hit lines, the chaining of
-`centerline_chain` per frame, and one batched simplification (0.2 m, topology preserving).
+query, one move per frame and one rectangle clip over the hit lines, the chaining of
+`centerline_chain` over all frames in one batch (each frame its own graph), and one batched
+simplification (0.2 m, topology preserving).
 
 Bad records are skipped and counted with their tokens named (one warning per map): a null or
 degenerate or invalid polygon, no arcline path, no connectivity record, and links naming a
@@ -17,13 +18,14 @@ from __future__ import annotations
 import itertools
 import logging
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
 from nuscenes.map_expansion.map_api import NuScenesMap
 
 from mapdata.converters.lane_graph import MAX_PATHS, PathLimitError
-from mapdata.converters.nuscenes.centerline_chain import centerline_paths, frame_lanes
+from mapdata.converters.nuscenes.centerline_chain import FrameLanes, centerline_paths
 from mapdata.errors import InputError
 from mapdata.geometry import Frame
 from mapdata.geometry_batch import Roi, groups, line_parts
@@ -34,6 +36,22 @@ RESOLUTION = 0.5  # m, the devkit's discretization step
 SIMPLIFY_TOLERANCE = 0.2  # m
 MONOTONE_MARGIN = 1e-9  # relative: far above float error, so "monotone" holds exactly
 NAMED_PER_REASON = 5  # tokens quoted per skip reason in the warning
+
+
+@dataclass(frozen=True)
+class LinkTable:
+    """Each row's linked rows in list order, flat: row r's are `rows[start[r]:start[r + 1]]`."""
+
+    start: np.ndarray  # [M + 1] int
+    rows: np.ndarray  # [L] int
+
+    @classmethod
+    def of(cls, linked: Sequence[Sequence[int]]) -> LinkTable:
+        counts = [len(rows) for rows in linked]
+        return cls(
+            start=np.cumsum([0, *counts]),
+            rows=np.fromiter(itertools.chain.from_iterable(linked), np.int64, sum(counts)),
+        )
 
 
 class CenterlineIndex:
@@ -57,7 +75,8 @@ class CenterlineIndex:
         self.lines = np.asarray(lines, dtype=object)
         self.polygons = np.asarray(kept_polygons, dtype=object)
         self.tree = shapely.STRtree(self.polygons)
-        self.incoming, self.outgoing = self._links(nmap)
+        incoming, outgoing = self._links(nmap)
+        self.incoming, self.outgoing = LinkTable.of(incoming), LinkTable.of(outgoing)
         for reason, named in self.skipped.items():
             shown = ", ".join(named[:NAMED_PER_REASON]) + (
                 ", ..." if len(named) > NAMED_PER_REASON else ""
@@ -148,42 +167,50 @@ class CenterlineIndex:
         for frame, rows in zip(frames, spans, strict=True):
             moved[rows] = frame.to_frame(self.lines[hits[rows]])
         parts, hit_of_part = line_parts(shapely.clip_by_rect(moved, *roi))
+        if not len(parts):
+            return [[] for _ in frames]
         coords, part_of_vertex = shapely.get_coordinates(parts, return_index=True)
-        part_spans = groups(frame_of_hit[hit_of_part], len(frames))
-        vertex_bounds = np.searchsorted(part_of_vertex, np.arange(len(parts) + 1))
-        paths: list[np.ndarray] = []
-        paths_per_frame: list[int] = []
-        for f, rows in enumerate(part_spans):
-            frame_paths = self._frame_paths(
-                coords[vertex_bounds[rows.start] : vertex_bounds[rows.stop]],
-                part_of_vertex[vertex_bounds[rows.start] : vertex_bounds[rows.stop]] - rows.start,
-                hits[hit_of_part[rows]],
-                frame_names[f],
-            )
-            paths.extend(frame_paths)
-            paths_per_frame.append(len(frame_paths))
-        simplified = _simplify(paths)
-        bounds = np.cumsum([0, *paths_per_frame])
-        return [simplified[a:b] for a, b in itertools.pairwise(bounds)]
-
-    def _frame_paths(
-        self, coords: np.ndarray, part_of: np.ndarray, record_of_part: np.ndarray, name: str
-    ) -> list[np.ndarray]:
-        if not len(coords):
-            return []
-        records, position = np.unique(record_of_part, return_inverse=True)
-        where = {int(record): i for i, record in enumerate(records)}
-        lanes = frame_lanes(
-            coords,
-            part_of,
-            position,
-            [[where[r] for r in self.incoming[record] if r in where] for record in records],
-            [[where[r] for r in self.outgoing[record] if r in where] for record in records],
+        # The kept records: hits with a clipped part, frame by frame in rule (row) order.
+        kept_hits, record_of_part = np.unique(hit_of_part, return_inverse=True)
+        frame_of_record = frame_of_hit[kept_hits]
+        row_of_record = hits[kept_hits]
+        record_key = frame_of_record * len(self.lines) + row_of_record  # ascending
+        record, pred = self._kept_links(self.incoming, frame_of_record, row_of_record, record_key)
+        source, succ = self._kept_links(self.outgoing, frame_of_record, row_of_record, record_key)
+        lanes = FrameLanes(
+            coords=coords,
+            part_of=part_of_vertex,
+            record_of_part=record_of_part,
+            frame_of_record=frame_of_record,
+            incoming=np.stack([pred, record], axis=1),
+            outgoing=np.stack([source, succ], axis=1),
+            frames=len(frames),
         )
         try:
-            return centerline_paths(lanes, MAX_PATHS)
+            paths_per_frame = centerline_paths(lanes, MAX_PATHS)
         except PathLimitError as error:
-            raise InputError(self.path, name, str(error)) from None
+            raise InputError(self.path, frame_names[error.frame], str(error)) from None
+        simplified = _simplify([p for paths in paths_per_frame for p in paths])
+        bounds = np.cumsum([0, *map(len, paths_per_frame)]).tolist()
+        return [simplified[a:b] for a, b in itertools.pairwise(bounds)]
+
+    def _kept_links(
+        self,
+        links: LinkTable,
+        frame_of_record: np.ndarray,
+        row_of_record: np.ndarray,
+        record_key: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Each kept record's links (in list order) to records kept in the same frame, as
+        (record, other record) positions among the kept records."""
+        first = links.start[row_of_record]
+        counts = links.start[row_of_record + 1] - first
+        owner = np.repeat(np.arange(len(row_of_record)), counts)
+        offsets = np.arange(len(owner)) - np.repeat(np.cumsum(counts) - counts, counts)
+        other_key = frame_of_record[owner] * len(self.lines) + links.rows[first[owner] + offsets]
+        found = np.minimum(np.searchsorted(record_key, other_key), len(record_key) - 1)
+        kept = record_key[found] == other_key
+        return owner[kept], found[kept]
 
 
 def _simplify(paths: list[np.ndarray]) -> list[np.ndarray]:
