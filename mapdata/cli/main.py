@@ -20,6 +20,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "inspect_main",
         "summarize a cache: manifest, per-class statistics, sizes (--verify: checksums)",
     ),
+    "splits": (
+        "mapdata.cli.splits_cmd",
+        "main",
+        "leakage report of a split set (official, streammapnet, lilja-*, geo) with pictures",
+    ),
     "demo": (
         "mapdata.demo",
         "main",

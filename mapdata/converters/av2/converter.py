@@ -28,10 +28,14 @@ from mapdata.converters.av2.frames import (
 from mapdata.converters.av2.gt import log_instances
 from mapdata.converters.av2.index import LogIndex
 from mapdata.converters.av2.log_map import load_log_map
-from mapdata.converters.av2.logs import list_logs
+from mapdata.converters.av2.logs import FAILED_LOGS, list_logs
+from mapdata.converters.av2.tracks import find_logs, log_tracks, official_splits
 from mapdata.converters.base import DatasetConverter, TaskListing
 from mapdata.errors import InputError
 from mapdata.sample import make_sample
+from mapdata.splits.assign import assign_splits
+from mapdata.splits.geo import GeoSplitOptions
+from mapdata.splits.options import add_split_set_options, geo_options, split_set_source_options
 from mapdata.types import Discard, GTConfig, MapSample
 
 
@@ -59,6 +63,8 @@ class Av2Converter(DatasetConverter):
         frames: str = "sensor",
         hz: float = 10.0,
         include_failed_logs: bool = False,
+        split_set: str = "official",
+        geo: GeoSplitOptions | None = None,
     ) -> None:
         if frames not in FRAME_MODES:
             raise ValueError(f"--frames must be one of {FRAME_MODES}, got {frames!r}")
@@ -72,11 +78,17 @@ class Av2Converter(DatasetConverter):
         self.frames = frames
         self.hz = float(hz)
         self.include_failed_logs = include_failed_logs
+        self.split_set = split_set
+        self.geo = geo or GeoSplitOptions()
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--root", required=True, type=Path, help="dataset root or split folder")
-        parser.add_argument("--split", required=True, help="train, val or test")
+        parser.add_argument(
+            "--split",
+            required=True,
+            help="a split of --split-set: train, val or test (lilja-far: train_a, val_a, ...)",
+        )
         parser.add_argument(
             "--frames",
             choices=FRAME_MODES,
@@ -92,6 +104,7 @@ class Av2Converter(DatasetConverter):
             action="store_true",
             help="also convert the logs the baseline drops for broken maps",
         )
+        add_split_set_options(parser)
 
     @classmethod
     def from_args(cls, args: argparse.Namespace, config: GTConfig) -> Self:
@@ -102,6 +115,8 @@ class Av2Converter(DatasetConverter):
             frames=args.frames,
             hz=args.hz,
             include_failed_logs=args.include_failed_logs,
+            split_set=args.split_set,
+            geo=geo_options(args, config.roi),
         )
 
     def versions(self) -> dict[str, str]:
@@ -112,16 +127,44 @@ class Av2Converter(DatasetConverter):
             "frames": self.frames,
             "hz": self.hz,
             "include_failed_logs": self.include_failed_logs,
+            **split_set_source_options(self.split_set, self.geo),
         }
 
     def list_tasks(self) -> TaskListing:
-        """One task per log of the split, in log-id order (the split folder scanned once)."""
+        """One task per log of the split, in log-id order (the split folder scanned once).
+
+        For a split set other than `official`, the split's logs are taken from every split
+        folder under the root (published sets draw from all of train, val and test).
+        """
+        if self.split_set != "official":
+            return self._split_set_tasks()
         listing = list_logs(self.root, self.split, self.include_failed_logs)
         if not listing.log_dirs:
             raise InputError(listing.split_dir, self.split, "no AV2 logs in this split folder")
         root = str(listing.dataset_root)
         tasks = tuple(Av2LogTask(p.name, str(p), root) for p in listing.log_dirs)
         return TaskListing(tasks, listing.notes())
+
+    def _split_set_tasks(self) -> TaskListing:
+        logs = find_logs(self.root)
+        assignment = assign_splits(
+            self.split_set,
+            self.name,
+            logs,
+            official_splits(logs),
+            geo=self.geo,
+            tracks=lambda: log_tracks(logs),
+        )
+        names = assignment.names(self.split)
+        kept = [n for n in names if self.include_failed_logs or n not in FAILED_LOGS]
+        notes = list(assignment.notes(self.split))
+        if len(kept) < len(names):
+            notes.append(f"excluded {len(names) - len(kept)} failed-list logs")
+        if not kept:
+            raise InputError(self.root, self.split, f"no log of {self.split_set}/{self.split} here")
+        root = str(Path(self.root))
+        tasks = tuple(Av2LogTask(n, str(logs[n]), root) for n in kept)
+        return TaskListing(tasks, tuple(notes))
 
     def convert_task(self, task: Av2LogTask, skip_ids: frozenset[str]) -> list[MapSample | Discard]:
         """Every frame of one log as a MapSample (or a Discard), sorted by timestamp.

@@ -22,7 +22,11 @@ from mapdata.converters.nuscenes.tables import (
     read_table,
     split_scene_names,
 )
+from mapdata.converters.nuscenes.tracks import official_splits, scene_tracks
 from mapdata.errors import InputError
+from mapdata.splits.assign import assign_splits
+from mapdata.splits.geo import GeoSplitOptions
+from mapdata.splits.options import add_split_set_options, geo_options, split_set_source_options
 from mapdata.types import Discard, GTConfig, MapSample
 
 
@@ -40,29 +44,54 @@ class NuScenesConverter(DatasetConverter):
     name = DATASET
     default_origin = "lidar"
 
-    def __init__(self, root: str | Path, version: str, split: str, config: GTConfig) -> None:
-        if split not in SPLITS:
+    def __init__(
+        self,
+        root: str | Path,
+        version: str,
+        split: str,
+        config: GTConfig,
+        *,
+        split_set: str = "official",
+        geo: GeoSplitOptions | None = None,
+    ) -> None:
+        if split_set == "official" and split not in SPLITS:
             raise ValueError(f"unknown nuScenes split {split!r}; expected one of {SPLITS}")
         super().__init__(config)
         self.root = str(root)
         self.version = version
         self.split = split
+        self.split_set = split_set
+        self.geo = geo or GeoSplitOptions()
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--root", type=Path, required=True, help="nuScenes dataroot")
         parser.add_argument("--version", required=True, help="table folder, e.g. v1.0-trainval")
-        parser.add_argument("--split", required=True, choices=SPLITS)
+        parser.add_argument(
+            "--split",
+            required=True,
+            help=f"a split of --split-set: official {', '.join(SPLITS)}; streammapnet train, "
+            "val; lilja-near train, val, test; lilja-far train_a, val_a, train_b, val_b; "
+            "geo: the names of --geo-ratios",
+        )
+        add_split_set_options(parser)
 
     @classmethod
     def from_args(cls, args: argparse.Namespace, config: GTConfig) -> Self:
-        return cls(args.root, args.version, args.split, config)
+        return cls(
+            args.root,
+            args.version,
+            args.split,
+            config,
+            split_set=args.split_set,
+            geo=geo_options(args, config.roi),
+        )
 
     def versions(self) -> dict[str, str]:
         return {"nuscenes-devkit": metadata.version("nuscenes-devkit")}
 
     def source_options(self) -> dict[str, str | int | float | bool]:
-        return {"version": self.version}
+        return {"version": self.version, **split_set_source_options(self.split_set, self.geo)}
 
     def list_tasks(self) -> TaskListing:
         """One task per scene of the split present under the root, sorted by scene token.
@@ -71,18 +100,31 @@ class NuScenesConverter(DatasetConverter):
         split the version does not have.
         """
         table_root = check_dataroot(self.root, self.version)
-        names = set(split_scene_names(self.split, self.version))
         path = table_root / "scene.json"
-        tasks = []
+        scenes: dict[str, str] = {}  # name -> token
         for scene in read_table(path):
             try:
-                if scene["name"] in names:
-                    tasks.append(NuScenesTask(scene["token"], scene["name"]))
+                scenes[scene["name"]] = scene["token"]
             except KeyError as error:
                 raise InputError(path, scene.get("token"), f"scene lacks {error}") from None
+        notes: tuple[str, ...] = ()
+        if self.split_set == "official":
+            names = set(split_scene_names(self.split, self.version))
+        else:
+            assignment = assign_splits(
+                self.split_set,
+                self.name,
+                scenes,
+                official_splits(self.version),
+                geo=self.geo,
+                tracks=lambda: scene_tracks(self.root, self.version),
+            )
+            names = set(assignment.names(self.split))
+            notes = assignment.notes(self.split)
+        tasks = [NuScenesTask(token, name) for name, token in scenes.items() if name in names]
         if not tasks:
             raise InputError(path, None, f"no scene of split {self.split!r} found")
-        return TaskListing(tuple(sorted(tasks, key=lambda task: task.scene_id)))
+        return TaskListing(tuple(sorted(tasks, key=lambda task: task.scene_id)), notes)
 
     def worker_init(self) -> None:
         preload_devkit(self.root, self.version)

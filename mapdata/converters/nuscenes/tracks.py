@@ -1,0 +1,55 @@
+"""The drives of nuScenes scenes as the splits see them: the ego position of each key frame."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mapdata.converters.nuscenes.tables import load_devkit
+from mapdata.splits.tracks import Track
+
+
+def _yaw(rotation_wxyz: np.ndarray) -> np.ndarray:
+    """Heading (radians) of scalar-first quaternions [N, 4]."""
+    w, x, y, z = rotation_wxyz.T
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def scene_tracks(root: str, version: str) -> list[Track]:
+    """One track per scene of the version's tables, in scene-name order: the ego pose of each
+    key frame's LIDAR_TOP sample_data (the sample's own pose), in time order."""
+    nusc = load_devkit(root, version)
+    tracks = []
+    for scene in sorted(nusc.scene, key=lambda s: s["name"]):
+        location = nusc.get("log", scene["log_token"])["location"]
+        xy, rotation = [], []
+        token = scene["first_sample_token"]
+        while token:
+            sample = nusc.get("sample", token)
+            pose = nusc.get(
+                "ego_pose", nusc.get("sample_data", sample["data"]["LIDAR_TOP"])["ego_pose_token"]
+            )
+            xy.append(pose["translation"][:2])
+            rotation.append(pose["rotation"])
+            token = sample["next"]
+        rotations = np.asarray(rotation, dtype=np.float64).reshape(-1, 4)
+        tracks.append(
+            Track(scene["name"], location, np.asarray(xy).reshape(-1, 2), _yaw(rotations))
+        )
+    return tracks
+
+
+def official_splits(version: str) -> dict[str, tuple[str, ...]]:
+    """The devkit's scene lists of the splits a table version holds."""
+    from nuscenes.utils.splits import create_splits_scenes
+
+    scenes = create_splits_scenes()
+    kind = version.rsplit("-", 1)[-1]
+    names = {"trainval": ("train", "val"), "mini": ("mini_train", "mini_val"), "test": ("test",)}
+    return {split: tuple(scenes[split]) for split in names.get(kind, ())}
+
+
+def split_source(root: str, version: str | None) -> tuple[list[Track], dict[str, tuple[str, ...]]]:
+    """Every scene's track in the version's tables and the official splits of that version."""
+    if not version:
+        raise ValueError("nuScenes needs --version (e.g. v1.0-trainval)")
+    return scene_tracks(str(root), version), official_splits(version)
