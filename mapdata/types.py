@@ -205,6 +205,9 @@ class MapSample:
     lidar_path: str | None = None
     prev_sample_id: str | None = None
     next_sample_id: str | None = None
+    # Format 3 (None where not computed): metres from this sample's ego position to the nearest
+    # sample of the split set's training split in the same city (inf: the city has none).
+    nearest_train_m: float | None = None
 
     @property
     def num_instances(self) -> int:

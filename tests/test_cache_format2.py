@@ -12,6 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from mapdata.cache.format2 import FORMAT_2_COLUMNS
+from mapdata.cache.format3 import FORMAT_3_COLUMNS
 from mapdata.cache.reader import MapCache
 from mapdata.cache.schema import FORMAT_VERSION, check_sample
 from mapdata.cache.writer import CacheWriter
@@ -60,7 +61,7 @@ def _downgrade_to_format_1(cache_dir: Path) -> None:
         parquet = pq.ParquetFile(path)
         sizes = [parquet.metadata.row_group(g).num_rows for g in range(parquet.num_row_groups)]
         table = parquet.read()
-        table = table.drop_columns(list(FORMAT_2_COLUMNS))
+        table = table.drop_columns(list(FORMAT_2_COLUMNS + FORMAT_3_COLUMNS))
         metadata = dict(table.schema.metadata or {})
         metadata[b"mapdata.format_version"] = b"1"
         table = table.replace_schema_metadata(metadata)
@@ -75,15 +76,11 @@ def _downgrade_to_format_1(cache_dir: Path) -> None:
     manifest_path.write_text(json.dumps(manifest))
 
 
-def test_format_version_is_2() -> None:
-    assert FORMAT_VERSION == 2
-
-
 def test_export_fields_round_trip(tmp_path: Path) -> None:
     samples = _with_export_fields(synthetic_samples(6, CONFIG, samples_per_scene=3))
     _write(tmp_path / "c", samples)
     cache = MapCache(tmp_path / "c")
-    assert cache.manifest["format_version"] == 2
+    assert cache.manifest["format_version"] == FORMAT_VERSION
     for want in samples:
         got = cache.get(want.sample_id)
         assert got.lidar_path == want.lidar_path

@@ -11,6 +11,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from mapdata.cache.reader import MapCache
+from mapdata.cache.schema import FORMAT_VERSION
 from mapdata.cache.writer import CacheWriter
 from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.types import GTConfig
@@ -77,4 +78,4 @@ def test_pandas_and_schema_metadata(cache_dir: Path) -> None:
         "timestamp_ns",
     ]
     metadata = pq.read_schema(cache_dir / "part-00000.parquet").metadata
-    assert metadata[b"mapdata.format_version"] == b"2"
+    assert metadata[b"mapdata.format_version"] == str(FORMAT_VERSION).encode()

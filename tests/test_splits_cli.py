@@ -155,3 +155,26 @@ def test_prepare_nuscenes_streammapnet_split(nuscenes_trainval: Path, tmp_path: 
     assert converted  # the synthetic scene names include some of StreamMapNet's val
     bad = ["--split", "val_a", "--split-set", "streammapnet", "--out", str(tmp_path / "x")]
     assert prepare_nuscenes([*args[:-2], *bad]) == 2
+
+
+def test_nearest_train_m_matches_the_leakage_report(
+    nuscenes_trainval: Path, tmp_path: Path
+) -> None:
+    report_dir = tmp_path / "report"
+    common = ["--root", str(nuscenes_trainval), "--version", "v1.0-trainval"]
+    assert mapdata_main(["splits", "--dataset", "nuscenes", *common, "--out", str(report_dir)]) == 0
+    report = json.loads((report_dir / "leakage.json").read_text())
+    out = tmp_path / "val"
+    assert prepare_nuscenes([*common, "--split", "val", "--nearest-train", "--out", str(out)]) == 0
+    cache = MapCache(out)
+    tables = json.loads((nuscenes_trainval / "v1.0-trainval" / "scene.json").read_text())
+    names = {scene["token"]: scene["name"] for scene in tables}
+    by_scene: dict[str, list[float]] = {}
+    for i in range(len(cache)):  # rows are in time order within a scene
+        sample = cache[i]
+        by_scene.setdefault(names[sample.scene_id], []).append(sample.nearest_train_m)
+    assert set(by_scene) == set(report["nearest_train_m"])
+    for scene, distances in by_scene.items():
+        assert distances == pytest.approx(report["nearest_train_m"][scene], abs=1e-3)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["source_options"]["nearest_train"] is True

@@ -27,12 +27,13 @@ from mapdata.cache.format2 import (
     camera_values,
     format2_arrays,
 )
+from mapdata.cache.format3 import FORMAT_3_FIELDS, check_format3, format3_arrays, format3_values
 from mapdata.errors import InputError
 from mapdata.types import CameraRecord, GTConfig, MapSample
 
-# Bump when the shard schema or the manifest layout changes. 2 added FORMAT_2_COLUMNS; shards
-# of format 1 lack them and read them as null (None).
-FORMAT_VERSION = 2
+# Bump when the shard schema or the manifest layout changes. 2 added FORMAT_2_COLUMNS, 3 added
+# FORMAT_3_COLUMNS; shards of an older format lack them and read them as null (None).
+FORMAT_VERSION = 3
 
 # Columns always read by the reader (its index); the rest are optional projections.
 INDEX_COLUMNS = ("sample_id", "scene_id", "timestamp_ns")
@@ -69,6 +70,7 @@ def cache_schema(config: GTConfig) -> pa.Schema:
             ("instance_points", pa.list_(pa.list_(pa.float32(), config.num_points * 3))),
             ("mask", pa.binary()),
             *FORMAT_2_FIELDS,
+            *FORMAT_3_FIELDS,
         ]
     )
 
@@ -139,6 +141,9 @@ def check_sample(sample: MapSample, config: GTConfig, where: str | Path) -> None
         value = getattr(sample, name)
         if value is not None and not isinstance(value, str):
             fail(f"{name} must be a str or None, got {type(value).__name__}")
+    problem = check_format3(sample)
+    if problem is not None:
+        fail(problem)
 
 
 def _cameras_array(samples: Sequence[MapSample]) -> pa.ListArray:
@@ -206,6 +211,7 @@ def samples_to_table(samples: Sequence[MapSample], config: GTConfig) -> pa.Table
         ),
         "mask": pa.array(masks, pa.binary()),
         **format2_arrays(samples),
+        **format3_arrays(samples),
     }
     return pa.Table.from_arrays([columns[name] for name in schema.names], schema=schema)
 
@@ -309,6 +315,7 @@ def table_to_samples(table: pa.Table, config: GTConfig, *, with_mask: bool) -> l
         column_array(table, name).to_pylist() if name in names else [None] * n
         for name in SAMPLE_STRING_COLUMNS
     )
+    nearest_train = format3_values(table, n)
 
     instance_offsets: np.ndarray | None = None
     classes = closed = points = None
@@ -351,6 +358,7 @@ def table_to_samples(table: pa.Table, config: GTConfig, *, with_mask: bool) -> l
             lidar_path=lidar_paths[i],
             prev_sample_id=prevs[i],
             next_sample_id=nexts[i],
+            nearest_train_m=nearest_train[i],
         )
         if instance_offsets is not None:
             lo, hi = instance_offsets[i], instance_offsets[i + 1]

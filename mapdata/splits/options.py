@@ -52,6 +52,12 @@ def add_split_set_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--geo-seed", type=int, default=0, help="geo: seed of the tie-breaks (default: 0)"
     )
+    parser.add_argument(
+        "--nearest-train",
+        action="store_true",
+        help="record per sample its distance to the nearest sample of the split set's "
+        "training split (column nearest_train_m; reads that split's poses)",
+    )
 
 
 def geo_options(
@@ -66,12 +72,15 @@ def geo_options(
     return GeoSplitOptions(ratios=dict(args.geo_ratios), distance=distance, seed=args.geo_seed)
 
 
-def split_set_source_options(split_set: str, geo: GeoSplitOptions) -> dict[str, str | float | int]:
-    """What a split set adds to the cache's identity (nothing for `official`, so caches
-    written before split sets existed keep theirs)."""
+def split_set_source_options(
+    split_set: str, geo: GeoSplitOptions, nearest_train: bool = False
+) -> dict[str, str | float | int | bool]:
+    """What a split set adds to the cache's identity (nothing for `official` without
+    --nearest-train, so caches written before split sets existed keep theirs)."""
+    options: dict[str, str | float | int | bool] = {"nearest_train": True} if nearest_train else {}
     if split_set == "official":
-        return {}
-    options: dict[str, str | float | int] = {"split_set": split_set}
+        return options
+    options["split_set"] = split_set
     if split_set == "geo":
         options["geo_ratios"] = ",".join(f"{k}={v:g}" for k, v in geo.ratios.items())
         options["geo_distance"] = geo.distance

@@ -33,8 +33,10 @@ from mapdata.converters.av2.tracks import find_logs, log_tracks, official_splits
 from mapdata.converters.base import DatasetConverter, TaskListing
 from mapdata.errors import InputError
 from mapdata.sample import make_sample
-from mapdata.splits.assign import assign_splits
+from mapdata.splits.assign import SplitAssignment, assign_splits, training_split_of
 from mapdata.splits.geo import GeoSplitOptions
+from mapdata.splits.leakage import is_training_split
+from mapdata.splits.nearest import TrainingPositions
 from mapdata.splits.options import add_split_set_options, geo_options, split_set_source_options
 from mapdata.types import Discard, GTConfig, MapSample
 
@@ -65,6 +67,7 @@ class Av2Converter(DatasetConverter):
         include_failed_logs: bool = False,
         split_set: str = "official",
         geo: GeoSplitOptions | None = None,
+        nearest_train: bool = False,
     ) -> None:
         if frames not in FRAME_MODES:
             raise ValueError(f"--frames must be one of {FRAME_MODES}, got {frames!r}")
@@ -80,6 +83,8 @@ class Av2Converter(DatasetConverter):
         self.include_failed_logs = include_failed_logs
         self.split_set = split_set
         self.geo = geo or GeoSplitOptions()
+        self.nearest_train = nearest_train
+        self._training: TrainingPositions | None = None  # set by list_tasks
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
@@ -117,6 +122,7 @@ class Av2Converter(DatasetConverter):
             include_failed_logs=args.include_failed_logs,
             split_set=args.split_set,
             geo=geo_options(args, config.roi),
+            nearest_train=args.nearest_train,
         )
 
     def versions(self) -> dict[str, str]:
@@ -127,7 +133,7 @@ class Av2Converter(DatasetConverter):
             "frames": self.frames,
             "hz": self.hz,
             "include_failed_logs": self.include_failed_logs,
-            **split_set_source_options(self.split_set, self.geo),
+            **split_set_source_options(self.split_set, self.geo, self.nearest_train),
         }
 
     def list_tasks(self) -> TaskListing:
@@ -137,17 +143,20 @@ class Av2Converter(DatasetConverter):
         folder under the root (published sets draw from all of train, val and test).
         """
         if self.split_set != "official":
-            return self._split_set_tasks()
-        listing = list_logs(self.root, self.split, self.include_failed_logs)
-        if not listing.log_dirs:
-            raise InputError(listing.split_dir, self.split, "no AV2 logs in this split folder")
-        root = str(listing.dataset_root)
-        tasks = tuple(Av2LogTask(p.name, str(p), root) for p in listing.log_dirs)
-        return TaskListing(tasks, listing.notes())
+            listing = self._split_set_tasks()
+        else:
+            found = list_logs(self.root, self.split, self.include_failed_logs)
+            if not found.log_dirs:
+                raise InputError(found.split_dir, self.split, "no AV2 logs in this split folder")
+            root = str(found.dataset_root)
+            tasks = tuple(Av2LogTask(p.name, str(p), root) for p in found.log_dirs)
+            listing = TaskListing(tasks, found.notes())
+        if not self.nearest_train:
+            return listing
+        return replace(listing, notes=(*listing.notes, self._read_training_positions()))
 
-    def _split_set_tasks(self) -> TaskListing:
-        logs = find_logs(self.root)
-        assignment = assign_splits(
+    def _assignment(self, logs: dict[str, Path]) -> SplitAssignment:
+        return assign_splits(
             self.split_set,
             self.name,
             logs,
@@ -155,6 +164,21 @@ class Av2Converter(DatasetConverter):
             geo=self.geo,
             tracks=lambda: log_tracks(logs),
         )
+
+    def _read_training_positions(self) -> str:
+        """Read the training split's sample positions for `nearest_train_m`; a summary note."""
+        train_split = training_split_of(self.split)
+        if is_training_split(self.split):
+            return f"nearest_train_m not recorded: {self.split} is a training split"
+        logs = find_logs(self.root)
+        names = self._assignment(logs).splits.get(train_split, ())
+        names = [n for n in names if self.include_failed_logs or n not in FAILED_LOGS]
+        self._training = TrainingPositions.of(log_tracks({n: logs[n] for n in names}))
+        return f"nearest_train_m against {len(names)} logs of {self.split_set}/{train_split}"
+
+    def _split_set_tasks(self) -> TaskListing:
+        logs = find_logs(self.root)
+        assignment = self._assignment(logs)
         names = assignment.names(self.split)
         kept = [n for n in names if self.include_failed_logs or n not in FAILED_LOGS]
         notes = list(assignment.notes(self.split))
@@ -215,4 +239,5 @@ class Av2Converter(DatasetConverter):
             )
             results.append((spec.timestamp_ns, sample))
         results.sort(key=lambda item: item[0])
-        return [result for _, result in results]
+        ordered = [result for _, result in results]
+        return ordered if self._training is None else self._training.annotate(ordered)

@@ -24,8 +24,10 @@ from mapdata.converters.nuscenes.tables import (
 )
 from mapdata.converters.nuscenes.tracks import official_splits, scene_tracks
 from mapdata.errors import InputError
-from mapdata.splits.assign import assign_splits
+from mapdata.splits.assign import SplitAssignment, assign_splits, training_split_of
 from mapdata.splits.geo import GeoSplitOptions
+from mapdata.splits.leakage import is_training_split
+from mapdata.splits.nearest import TrainingPositions
 from mapdata.splits.options import add_split_set_options, geo_options, split_set_source_options
 from mapdata.types import Discard, GTConfig, MapSample
 
@@ -53,6 +55,7 @@ class NuScenesConverter(DatasetConverter):
         *,
         split_set: str = "official",
         geo: GeoSplitOptions | None = None,
+        nearest_train: bool = False,
     ) -> None:
         if split_set == "official" and split not in SPLITS:
             raise ValueError(f"unknown nuScenes split {split!r}; expected one of {SPLITS}")
@@ -62,6 +65,8 @@ class NuScenesConverter(DatasetConverter):
         self.split = split
         self.split_set = split_set
         self.geo = geo or GeoSplitOptions()
+        self.nearest_train = nearest_train
+        self._training: TrainingPositions | None = None  # set by list_tasks
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
@@ -85,13 +90,15 @@ class NuScenesConverter(DatasetConverter):
             config,
             split_set=args.split_set,
             geo=geo_options(args, config.roi),
+            nearest_train=args.nearest_train,
         )
 
     def versions(self) -> dict[str, str]:
         return {"nuscenes-devkit": metadata.version("nuscenes-devkit")}
 
     def source_options(self) -> dict[str, str | int | float | bool]:
-        return {"version": self.version, **split_set_source_options(self.split_set, self.geo)}
+        options = split_set_source_options(self.split_set, self.geo, self.nearest_train)
+        return {"version": self.version, **options}
 
     def list_tasks(self) -> TaskListing:
         """One task per scene of the split present under the root, sorted by scene token.
@@ -108,23 +115,35 @@ class NuScenesConverter(DatasetConverter):
             except KeyError as error:
                 raise InputError(path, scene.get("token"), f"scene lacks {error}") from None
         notes: tuple[str, ...] = ()
+        assignment = assign_splits(
+            self.split_set,
+            self.name,
+            scenes,
+            official_splits(self.version),
+            geo=self.geo,
+            tracks=lambda: scene_tracks(self.root, self.version),
+        )
         if self.split_set == "official":
             names = set(split_scene_names(self.split, self.version))
         else:
-            assignment = assign_splits(
-                self.split_set,
-                self.name,
-                scenes,
-                official_splits(self.version),
-                geo=self.geo,
-                tracks=lambda: scene_tracks(self.root, self.version),
-            )
             names = set(assignment.names(self.split))
             notes = assignment.notes(self.split)
         tasks = [NuScenesTask(token, name) for name, token in scenes.items() if name in names]
         if not tasks:
             raise InputError(path, None, f"no scene of split {self.split!r} found")
+        if self.nearest_train:
+            notes = (*notes, self._read_training_positions(assignment))
         return TaskListing(tuple(sorted(tasks, key=lambda task: task.scene_id)), notes)
+
+    def _read_training_positions(self, assignment: SplitAssignment) -> str:
+        """Read the training split's key-frame positions for `nearest_train_m`; a note."""
+        if is_training_split(self.split):
+            return f"nearest_train_m not recorded: {self.split} is a training split"
+        train_split = training_split_of(self.split)
+        names = set(assignment.splits.get(train_split, ()))
+        tracks = [t for t in scene_tracks(self.root, self.version) if t.scene in names]
+        self._training = TrainingPositions.of(tracks)
+        return f"nearest_train_m against {len(tracks)} scenes of {self.split_set}/{train_split}"
 
     def worker_init(self) -> None:
         preload_devkit(self.root, self.version)
@@ -133,6 +152,7 @@ class NuScenesConverter(DatasetConverter):
         self, task: NuScenesTask, skip_ids: frozenset[str]
     ) -> list[MapSample | Discard]:
         nusc = load_devkit(self.root, self.version)
-        return convert_scene(
+        results = convert_scene(
             nusc, self.root, self.version, self.split, task.scene_id, self.config, skip_ids
         )
+        return results if self._training is None else self._training.annotate(results)
