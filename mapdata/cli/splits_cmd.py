@@ -155,9 +155,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {'split':<10} {'scenes':>7} {'samples':>8} {'<5 m':>7} {'in ROI':>7} {'median m':>9}")
     for row in rows:
         print(f"  {_format_row(row)}")
-    for split in assignment.splits:
-        for note in assignment.notes(split):
-            print(f"  note: {note}")
+    notes = [note for split in assignment.splits for note in assignment.notes(split)]
+    for note in dict.fromkeys(notes):  # each once, in order
+        print(f"  note: {note}")
     written: list[Path] = []
     if args.out is not None:
         written = _write(args, assignment, by_scene, rows, nearest, within)

@@ -26,6 +26,7 @@ class SplitAssignment:
     excluded: tuple[str, ...]
     provenance: str
     unit: str = "scenes"  # what the names are: "scenes" (nuScenes) or "logs" (AV2)
+    remarks: tuple[str, ...] = ()  # split-set-wide lines for every summary
 
     def names(self, split: str) -> tuple[str, ...]:
         """The scenes of one split; ValueError naming the split set's splits."""
@@ -38,7 +39,7 @@ class SplitAssignment:
 
     def notes(self, split: str) -> tuple[str, ...]:
         """Summary lines: listed scenes not found under the root, excluded scenes."""
-        notes = []
+        notes = list(self.remarks)
         if self.missing.get(split):
             notes.append(
                 f"{len(self.missing[split])} listed {self.unit} of {self.split_set}/{split} "
@@ -62,6 +63,25 @@ def training_split_of(split: str) -> str:
         if split.endswith(f"_{kind}"):
             return split[: -len(kind)] + "train"
     return "train"
+
+
+MISSED_RATIO = 0.05  # a geo split this far from a target share is said in the summary
+
+
+def _missed_ratios(
+    tracks: Sequence[Track], splits: Mapping[str, Sequence[str]], ratios: Mapping[str, float]
+) -> tuple[str, ...]:
+    """One line when some split's share of the samples misses its target by > MISSED_RATIO."""
+    samples = {t.scene: t.num_samples for t in tracks}
+    total = sum(samples.values()) or 1
+    shares = {name: sum(samples[n] for n in names) / total for name, names in splits.items()}
+    if all(abs(shares[name] - ratios[name]) <= MISSED_RATIO for name in ratios):
+        return ()
+    got = ", ".join(f"{name} {shares[name]:.0%}" for name in ratios)
+    want = ", ".join(f"{name} {ratios[name]:.0%}" for name in ratios)
+    return (
+        f"geo split reached {got} of the samples (targets {want}): linked scenes stay together",
+    )
 
 
 def assign_splits(
@@ -89,9 +109,13 @@ def assign_splits(
         if tracks is None:
             raise ValueError("the geo split set needs the scenes' tracks")
         options = geo or GeoSplitOptions()
-        computed = geo_split([t for t in tracks() if t.scene in present], options)
+        chosen = [t for t in tracks() if t.scene in present]
+        computed = geo_split(chosen, options)
         splits = {name: tuple(names) for name, names in computed.items()}
-        return SplitAssignment(split_set, splits, {}, (), f"geo seed {options.seed}")
+        remarks = _missed_ratios(chosen, splits, options.ratios)
+        return SplitAssignment(
+            split_set, splits, {}, (), f"geo seed {options.seed}", remarks=remarks
+        )
     lists = published_splits(dataset, split_set)
     dropped = set(lists.excluded)
     splits, missing = {}, {}
