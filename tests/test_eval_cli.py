@@ -106,8 +106,9 @@ def test_cli_prints_table_and_writes_json(tmp_path: Path, repo_root: Path) -> No
     assert "mAP_2" in completed.stdout
     assert "divider" in completed.stdout
     result = json.loads(out.read_text())
-    assert set(result) == {"ap", "mAP_1", "mAP_2", "num_samples"}
-    assert result["num_samples"] == 2
+    assert set(result) == {"ap", "mAP_1", "mAP_2", "num_samples", "dims"}
+    assert result["num_samples"] == 2 and result["dims"] == 2
+    assert "scoring in 2D (x, y): 2D predictions on a 2D GT cache (z = 0)" in completed.stderr
     # A 0.7 m shift: a TP at 1.0 and 1.5 only, for every class.
     for per_threshold in result["ap"].values():
         assert per_threshold == {"0.2": 0.0, "0.5": 0.0, "1.0": 1.0, "1.5": 1.0}
@@ -158,13 +159,23 @@ def test_empty_cache_loads_as_no_frames(tmp_path: Path) -> None:
     assert load_gt(write_cache(tmp_path / "empty", {})) == {}
 
 
-def test_cli_unwritable_json_exits_1(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+def test_cli_unwritable_json_exits_2_before_the_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """A --json that cannot be written (a directory, a missing directory) is a bad argument:
+    exit 2 with one line, before the GT or the predictions are read (issue 22)."""
     cache = write_cache(tmp_path / "cache", GT_FRAMES)
     pred = tmp_path / "pred.parquet"
     write_predictions(pred, predictions(shift=0.0))
-    out = tmp_path / "no-such-dir" / "r.json"
-    assert main(["--gt", str(cache), "--pred", str(pred), "--json", str(out)]) == 1
-    assert "cannot write" in capsys.readouterr().err
+    missing = tmp_path / "no-such-dir" / "r.json"
+    for out, problem in ((missing, "does not exist"), (tmp_path, "is a directory")):
+        argv = ["--gt", str(tmp_path / "no-cache"), "--pred", str(pred), "--json", str(out)]
+        assert main(argv) == 2
+        captured = capsys.readouterr()
+        assert captured.err.strip() == f"evaluate_map: bad --json {out}: {problem}" or (
+            problem in captured.err and len(captured.err.strip().splitlines()) == 1
+        )
+        assert captured.out == ""  # nothing evaluated: the missing cache was never read
     assert main(["--gt", str(cache), "--pred", str(pred), "--workers", "0"]) == 2
 
 

@@ -2,9 +2,12 @@
 
     evaluate_map --gt CACHE_DIR --pred PRED.parquet [--thresholds 0.2,0.5,1.0,1.5]
                  [--json OUT] [--workers N] [--interval K] [--interval-scope split|scene]
-                 [--classes divider,ped_crossing,boundary]
+                 [--classes divider,ped_crossing,boundary] [--dims 2|3]
 
 Prints a table (AP per class per threshold, mAP_1, mAP_2) and writes the JSON of DESIGN.md.
+Distances are 3D (x, y, z; the baseline's AV2 3D protocol) when the predictions are 3D and
+the GT cache is (some z != 0), else 2D; one note says which and why; `--dims` overrides
+(`--dims 3` needs 3D predictions); the JSON records the dims used.
 Scores every class of the GT cache (its config's classes; four with centerlines), mAP over
 those; a prediction of a class the cache lacks exits 2 naming it. `--classes` scores only
 the named classes (each must be in the cache) and ignores the predictions of every other
@@ -12,6 +15,7 @@ class (one note with their counts by class).
 Predictions for cache frames outside the --interval selection are ignored (one note); GT
 frames without predictions count as missed (one warning with their count); an empty GT cache,
 a predictions file without rows, or predictions for frames not in the cache exit 2.
+`--json` must name a writable file (not a directory, in an existing directory): checked first.
 Exit codes: 0 done, 1 failed, 2 bad arguments or bad input.
 """
 
@@ -19,15 +23,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import InputError
 from mapdata.eval import DEFAULT_THRESHOLDS, evaluate
-from mapdata.eval.gt import read_gt
-from mapdata.eval.predictions import read_predictions
+from mapdata.eval.gt import GTSelection, read_gt
+from mapdata.eval.predictions import predictions_dims, read_predictions
 from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
 from mapdata.types import ALL_CLASS_NAMES
 
@@ -90,6 +96,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="score only these classes (comma-separated, each in the GT cache; mAP over them) "
         "and ignore predictions of any other class; default: every class of the GT cache",
     )
+    parser.add_argument(
+        "--dims",
+        type=int,
+        choices=(2, 3),
+        default=None,
+        help="2: Chamfer distance over x, y; 3: over x, y, z (lines resampled by 2D arc length, "
+        "z interpolated; needs 3D predictions); default: 3 for 3D predictions on a GT cache "
+        "with z, else 2",
+    )
     return parser
 
 
@@ -101,9 +116,20 @@ def main(argv: list[str] | None = None) -> int:
                 f"evaluate_map: --{name} must be >= 1, got {getattr(args, name)}", file=sys.stderr
             )
             return 2
+    if args.json is not None:
+        problem = _unwritable(args.json)
+        if problem:
+            print(f"evaluate_map: bad --json {args.json}: {problem}", file=sys.stderr)
+            return 2
     started = time.perf_counter()
     try:
+        pred_dims = predictions_dims(args.pred)
+        if args.dims == 3 and pred_dims == 2:
+            raise InputError(
+                args.pred, None, "--dims 3 needs 3D predictions; this file's points are x, y"
+            )
         gt = read_gt(args.gt, interval=args.interval, interval_scope=args.interval_scope)
+        dims = _scoring_dims(args.dims, pred_dims, gt)
         aligned = align_predictions(gt, read_predictions(args.pred), str(args.gt), str(args.pred))
         classes = _scored_classes(args.classes, gt.classes, str(args.gt))
         predictions = aligned.predictions
@@ -141,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
             progress=True,
             gt_source=str(args.gt),
             pred_source=str(args.pred),
+            dims=dims,
         )
     except InputError as error:
         print(f"evaluate_map: bad input: {error}", file=sys.stderr)
@@ -155,10 +182,51 @@ def main(argv: list[str] | None = None) -> int:
     seconds = time.perf_counter() - started
     print(
         f"evaluated {result.num_samples} samples, {sum(result.num_pred.values())} predictions "
-        f"against {sum(result.num_gt.values())} GT in {seconds:.1f} s: "
+        f"against {sum(result.num_gt.values())} GT in {result.dims}D in {seconds:.1f} s: "
         f"mAP_1 {result.mAP_1:.4f}, mAP_2 {result.mAP_2:.4f}"
     )
     return 0
+
+
+def _unwritable(path: Path) -> str | None:
+    """Why `path` cannot be written as a file, or None: a directory, a missing or read-only
+    parent directory, a read-only file."""
+    if path.is_dir():
+        return "is a directory"
+    parent = path.parent
+    if not parent.is_dir():
+        return f"directory {parent} does not exist"
+    if path.exists() and not os.access(path, os.W_OK):
+        return "the file is read-only"
+    try:  # a real probe: permissions, read-only mounts
+        with tempfile.TemporaryFile(dir=parent):
+            pass
+    except OSError as error:
+        return f"directory {parent} is not writable ({error.strerror})"
+    return None
+
+
+def _scoring_dims(requested: int | None, pred_dims: int, gt: GTSelection) -> int:
+    """The dims to score in (`--dims`, else 3 exactly for 3D predictions on a GT cache with z),
+    with one note on stderr saying which and why."""
+    cache = "a 3D GT cache (z != 0)" if gt.has_z else "a 2D GT cache (z = 0)"
+    if requested is not None:
+        dims, why = requested, "--dims"
+    elif pred_dims == 3 and gt.has_z:
+        dims, why = 3, "the default for 3D predictions on a 3D GT cache"
+    elif pred_dims == 3:
+        dims, why = 2, "z of the predictions ignored; --dims 3 scores it against z = 0"
+    elif gt.has_z:
+        dims, why = 2, "the predictions have no z; 3D predictions would score in 3D"
+    else:
+        dims, why = 2, "the default"
+    axes = "x, y, z" if dims == 3 else "x, y"
+    print(
+        f"evaluate_map: note: scoring in {dims}D ({axes}): {pred_dims}D predictions on {cache}, "
+        f"{why}",
+        file=sys.stderr,
+    )
+    return dims
 
 
 def _scored_classes(

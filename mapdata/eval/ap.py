@@ -45,7 +45,8 @@ def mean_ap(ap: dict[str, dict[float, float]], thresholds: tuple[float, ...]) ->
 
 @dataclass(frozen=True)
 class EvalResult:
-    """AP per class name per threshold (metres, float keys), both mAPs, counts for the report."""
+    """AP per class name per threshold (metres, float keys), both mAPs, counts for the report,
+    and the dimensions the distances were measured in (2: x, y; 3: x, y, z)."""
 
     ap: dict[str, dict[float, float]]
     mAP_1: float
@@ -53,6 +54,7 @@ class EvalResult:
     num_samples: int
     num_gt: dict[str, int]
     num_pred: dict[str, int]
+    dims: int = 2
 
     def to_json_dict(self) -> dict[str, Any]:
         """The `evaluate_map --json` document of DESIGN.md."""
@@ -64,6 +66,7 @@ class EvalResult:
             "mAP_1": self.mAP_1,
             "mAP_2": self.mAP_2,
             "num_samples": self.num_samples,
+            "dims": self.dims,
         }
 
     def table(self) -> str:
@@ -80,4 +83,5 @@ class EvalResult:
         lines.append(f"mAP_1 (0.2/0.5/1.0 m): {self.mAP_1:.4f}")
         lines.append(f"mAP_2 (0.5/1.0/1.5 m): {self.mAP_2:.4f}")
         lines.append(f"samples: {self.num_samples}")
+        lines.append(f"scored in {self.dims}D ({', '.join('xyz'[: self.dims])})")
         return "\n".join(lines)

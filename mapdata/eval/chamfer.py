@@ -1,7 +1,8 @@
 """Chamfer distance between resampled lines, batched, with cheap lower bounds for pruning.
 
 CD(P, G) = 1/2 (mean_p min_g |p - g| + mean_g min_p |p - g|) (GT_SPEC, "Evaluation").
-Lines are given as contiguous x and y arrays [N, M] (M resampled points each).
+Lines are given as contiguous x and y arrays [N, M] (M resampled points each), and z arrays
+when the distance is 3D (the AV2 3D protocol); without z every step is the 2D one.
 
 Two ways to compute it for a batch of (P, G) pairs:
 - `chamfer_exact`: direct coordinate differences, float64, the literal definition.
@@ -11,7 +12,8 @@ Two ways to compute it for a batch of (P, G) pairs:
 
 Lower bound (`chunk_box_bound`): split each line's points into consecutive chunks and box
 each chunk. For p in chunk A_k of P, min_g |p - g| >= min_l dist(A_k, B_l) over the chunk
-boxes B_l of G, so the means, and the CD, are at least the chunk-level means.
+boxes B_l of G, so the means, and the CD, are at least the chunk-level means. The bounds use
+x and y only: a 3D distance is at least the 2D one, so they bound the 3D CD as well.
 """
 
 from __future__ import annotations
@@ -19,21 +21,34 @@ from __future__ import annotations
 import numpy as np
 
 # |fl(d2) - d2| <= 20 eps R^2 for the 4-term dot product below (Higham, gamma_n bounds), where R
-# bounds the norm of every point; 32 leaves headroom. sqrt turns it into an absolute bound.
+# bounds the norm of every point (26 eps R^2 for the 5-term one of 3D points); 32 leaves
+# headroom. sqrt turns it into an absolute bound.
 _FAST_ERROR_FACTOR = float(np.sqrt(32.0 * np.finfo(np.float64).eps))
 _ABSOLUTE_SLACK = 1e-12
 _BATCH = 64  # pairs per matrix batch: [64, 100, 100] float64 is 5 MB
 NUM_CHUNKS = 10
 
 
-def chamfer_exact(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarray:
-    """CD of each pair of lines a[k], b[k] ([B, M] x [B, M2] coordinates) -> float64 [B]."""
+def chamfer_exact(
+    ax: np.ndarray,
+    ay: np.ndarray,
+    bx: np.ndarray,
+    by: np.ndarray,
+    az: np.ndarray | None = None,
+    bz: np.ndarray | None = None,
+) -> np.ndarray:
+    """CD of each pair of lines a[k], b[k] ([B, M] x [B, M2] coordinates) -> float64 [B];
+    3D when `az` and `bz` are given."""
     result = np.empty(len(ax), np.float64)
     for start in range(0, len(ax), _BATCH):
         part = slice(start, start + _BATCH)
         dx = ax[part, :, None] - bx[part, None, :]
         dy = ay[part, :, None] - by[part, None, :]
-        result[part] = _halves(dx * dx + dy * dy)
+        squared = dx * dx + dy * dy
+        if az is not None and bz is not None:
+            dz = az[part, :, None] - bz[part, None, :]
+            squared += dz * dz
+        result[part] = _halves(squared)
     return result
 
 
@@ -44,13 +59,17 @@ def chamfer_fast(
     y_b: np.ndarray,
     index_a: np.ndarray,
     index_b: np.ndarray,
+    z_a: np.ndarray | None = None,
+    z_b: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """CD of lines a[index_a[k]] and b[index_b[k]], and a bound on its error.
+    """CD of lines a[index_a[k]] and b[index_b[k]], and a bound on its error; 3D when `z_a`
+    and `z_b` are given.
 
     Squared distances come from one [M, 4] x [4, M2] product per pair, rows [x, y, |p|^2, 1]
-    against columns [-2x, -2y, 1, |g|^2]. The true CD lies within [value - bound,
-    value + bound].
+    against columns [-2x, -2y, 1, |g|^2] ([M, 5] x [5, M2] with z). The true CD lies within
+    [value - bound, value + bound].
     """
+    three_d = z_a is not None and z_b is not None
     values = np.empty(len(index_a), np.float64)
     radius = np.empty(len(index_a), np.float64)
     for start in range(0, len(index_a), _BATCH):
@@ -60,8 +79,15 @@ def chamfer_fast(
         norm_a = ax * ax + ay * ay
         norm_b = bx * bx + by * by
         ones_a, ones_b = np.ones_like(ax), np.ones_like(bx)
-        left = np.stack([ax, ay, norm_a, ones_a], axis=2)
-        right = np.stack([-2.0 * bx, -2.0 * by, ones_b, norm_b], axis=1)
+        if three_d:
+            az, bz = z_a[index_a[part]], z_b[index_b[part]]
+            norm_a += az * az
+            norm_b += bz * bz
+            left = np.stack([ax, ay, az, norm_a, ones_a], axis=2)
+            right = np.stack([-2.0 * bx, -2.0 * by, -2.0 * bz, ones_b, norm_b], axis=1)
+        else:
+            left = np.stack([ax, ay, norm_a, ones_a], axis=2)
+            right = np.stack([-2.0 * bx, -2.0 * by, ones_b, norm_b], axis=1)
         values[part] = _halves(np.matmul(left, right))
         radius[part] = np.maximum(norm_a.max(axis=1), norm_b.max(axis=1))
     return values, _FAST_ERROR_FACTOR * np.sqrt(radius) + _ABSOLUTE_SLACK

@@ -86,23 +86,28 @@ def list_column(
 
 
 def nested_lines_column(
-    table: pa.Table, name: str, dims: int, path: str, sample_ids: list[str]
+    table: pa.Table, name: str, dims: int | tuple[int, ...], path: str, sample_ids: list[str]
 ) -> NestedLines:
-    """A list<list<fixed_size_list<number>[dims]>> column as `NestedLines` (float64)."""
+    """A list<list<fixed_size_list<number>[D]>> column as `NestedLines` (float64 [T, D]), D
+    being `dims` or one of the `dims` given as a tuple."""
+    allowed = (dims,) if isinstance(dims, int) else tuple(dims)
     rows = _combined(table, name)
     row_type = rows.type
     if not (
         _is_list(row_type)
         and _is_list(row_type.value_type)
         and pa.types.is_fixed_size_list(row_type.value_type.value_type)
-        and row_type.value_type.value_type.list_size == dims
+        and row_type.value_type.value_type.list_size in allowed
         and _is_number(row_type.value_type.value_type.value_type)
     ):
+        sizes = " or ".join(map(str, allowed))
         raise InputError(
             path,
             None,
-            f"column {name!r} must be list<list<fixed_size_list<float32>[{dims}]>>, got {row_type}",
+            f"column {name!r} must be list<list<fixed_size_list<float32>[{sizes}]>>, "
+            f"got {row_type}",
         )
+    width = row_type.value_type.value_type.list_size
     _no_nulls(rows, name, path, sample_ids)
     row_offsets = np.asarray(rows.offsets, np.int64)
     lines = rows.values.slice(row_offsets[0], row_offsets[-1] - row_offsets[0])
@@ -114,13 +119,13 @@ def nested_lines_column(
     line_start = row_offsets - row_offsets[0]
     if points.null_count or points.values.null_count:
         null_point = np.asarray(points.is_null()) | np.asarray(points.flatten().is_null()).reshape(
-            -1, dims
+            -1, width
         ).any(axis=1)
         line = np.searchsorted(vertex_start, np.flatnonzero(null_point)[0], side="right") - 1
         row = int(np.searchsorted(line_start, line, side="right") - 1)
         raise InputError(path, sample_ids[row], f"column {name!r}: null coordinates")
     coordinates = points.flatten().to_numpy(zero_copy_only=False).astype(np.float64)
-    return NestedLines(line_start, vertex_start, coordinates.reshape(-1, dims))
+    return NestedLines(line_start, vertex_start, coordinates.reshape(-1, width))
 
 
 def _no_nulls(array: pa.Array, name: str, path: str, sample_ids: list[str]) -> None:

@@ -3,6 +3,8 @@
 The in-memory API (the trainer calls it; `evaluate_map` wraps it). Frames are processed in
 fixed-size batches of sample ids in sorted order, optionally in a process pool; the batching
 does not depend on the number of workers, so results are identical for any `workers`.
+Distances are 2D (x, y) by default, or 3D (x, y, z: the baseline's AV2 3D protocol, lines
+resampled by their 2D arc length with z interpolated) with `dims=3`.
 """
 
 from __future__ import annotations
@@ -24,12 +26,12 @@ from mapdata.eval.ap import (
     mean_ap,
 )
 from mapdata.eval.matching import LineSet, greedy_true_positives, nearest_gt
-from mapdata.eval.resample import EVAL_NUM_POINTS, resample_flat_xy
+from mapdata.eval.resample import EVAL_NUM_POINTS, resample_flat_coordinates
 from mapdata.types import ALL_CLASS_NAMES, CLASS_NAMES
 
-# (classes int [N], polylines: N arrays [K >= 2, >= 2], x/y used)
+# (classes int [N], polylines: N arrays [K >= 2, >= dims], x/y (and z when dims is 3) used)
 GTFrame = tuple[np.ndarray, Sequence[np.ndarray]]
-# (classes int [M], scores float [M], polylines: M arrays [L >= 2, >= 2])
+# (classes int [M], scores float [M], polylines: M arrays [L >= 2, >= dims])
 PredFrame = tuple[np.ndarray, np.ndarray, Sequence[np.ndarray]]
 
 FRAMES_PER_BATCH = 32
@@ -37,7 +39,8 @@ FRAMES_PER_BATCH = 32
 
 @dataclass(frozen=True)
 class _Lines:
-    """Polylines of a batch stored end to end: frame [N], class_id [N], counts [N], vertices."""
+    """Polylines of a batch stored end to end: frame [N], class_id [N], counts [N], vertices
+    [T, dims]."""
 
     frame: np.ndarray
     class_id: np.ndarray
@@ -75,6 +78,7 @@ def evaluate(
     progress: bool = False,
     gt_source: str = "<gt>",
     pred_source: str = "<predictions>",
+    dims: int = 2,
 ) -> EvalResult:
     """AP per class and threshold, mAP_1 and mAP_2 (GT_SPEC, "Evaluation").
 
@@ -84,8 +88,11 @@ def evaluate(
     chooses the AP columns of the result; mAP_1 and mAP_2 always use their own sets.
     Predictions for a sample id absent from `gt` raise InputError naming it; a GT frame
     without predictions counts its GT as missed. `gt_source` / `pred_source` name the inputs
-    in error messages (the CLI passes the file paths).
+    in error messages (the CLI passes the file paths). `dims` 2 scores x, y; 3 scores x, y, z
+    (every polyline then needs 3 columns, an InputError naming it otherwise).
     """
+    if dims not in (2, 3):
+        raise ValueError(f"dims must be 2 or 3, got {dims}")
     scored = scored_class_ids(classes)
     requested = _check_thresholds(thresholds)
     evaluated = tuple(sorted(set(requested) | set(MAP1_THRESHOLDS) | set(MAP2_THRESHOLDS)))
@@ -99,14 +106,16 @@ def evaluate(
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     sample_ids = sorted(gt)
-    batches = _batches(gt, pred, sample_ids, np.asarray(evaluated), scored, gt_source, pred_source)
+    batches = _batches(
+        gt, pred, sample_ids, np.asarray(evaluated), scored, gt_source, pred_source, dims
+    )
     num_batches = -(-len(sample_ids) // FRAMES_PER_BATCH)
     outcomes: list[_BatchOutcome] = []
     with tqdm(total=num_batches, desc="evaluate", unit="batch", disable=not progress) as bar:
         for outcome in _run(batches, workers):
             outcomes.append(outcome)
             bar.update()
-    return _summarize(outcomes, scored, evaluated, requested, len(sample_ids))
+    return _summarize(outcomes, scored, evaluated, requested, len(sample_ids), dims)
 
 
 def scored_class_ids(classes: Sequence[str]) -> tuple[int, ...]:
@@ -141,16 +150,18 @@ def _run(batches: Iterator[_Batch], workers: int) -> Iterator[_BatchOutcome]:
 
 
 def match_batch(batch: _Batch) -> _BatchOutcome:
-    """Resample, find nearest GT and greedy-match one batch of frames (runs in a worker)."""
+    """Resample, find nearest GT and greedy-match one batch of frames (runs in a worker);
+    3D when the batch's vertices have 3 columns."""
+    dims = batch.gt.vertices.shape[1]
     gt = LineSet(
         batch.gt.frame,
         batch.gt.class_id,
-        *resample_flat_xy(batch.gt.vertices, batch.gt.counts, EVAL_NUM_POINTS),
+        *resample_flat_coordinates(batch.gt.vertices, batch.gt.counts, EVAL_NUM_POINTS, dims),
     )
     pred = LineSet(
         batch.pred.frame,
         batch.pred.class_id,
-        *resample_flat_xy(batch.pred.vertices, batch.pred.counts, EVAL_NUM_POINTS),
+        *resample_flat_coordinates(batch.pred.vertices, batch.pred.counts, EVAL_NUM_POINTS, dims),
     )
     best, best_cd = nearest_gt(pred, gt, batch.thresholds)
     true_positive = greedy_true_positives(
@@ -175,6 +186,7 @@ def _batches(
     scored: tuple[int, ...],
     gt_source: str,
     pred_source: str,
+    dims: int,
 ) -> Iterator[_Batch]:
     for start in range(0, len(sample_ids), FRAMES_PER_BATCH):
         ids = sample_ids[start : start + FRAMES_PER_BATCH]
@@ -189,6 +201,7 @@ def _batches(
             pred_source,
             "prediction",
             scored,
+            dims,
         )
         for sid, score, (classes, _, _) in zip(
             pred_ids, scores, (pred[sid] for sid in pred_ids), strict=True
@@ -202,6 +215,7 @@ def _batches(
                 gt_source,
                 "GT",
                 tuple(range(len(ALL_CLASS_NAMES))),
+                dims,
             ),
             pred=pred_lines,
             pred_score=np.concatenate([np.zeros(0), *scores]),
@@ -216,6 +230,7 @@ def _lines(
     source: str,
     what: str,
     allowed: tuple[int, ...],
+    dims: int,
 ) -> _Lines:
     """Validate and join the (classes, polylines) of some frames into one `_Lines`; class ids
     must be among `allowed`.
@@ -256,7 +271,7 @@ def _lines(
         raise InputError(
             source, sid, f"{what} {index}: polyline has {counts[short[0]]} point(s), needs >= 2"
         )
-    vertices = _join_vertices(polylines, where, source, what)
+    vertices = _join_vertices(polylines, where, source, what, dims)
     finite = np.isfinite(vertices).all(axis=1)
     if not finite.all():
         vertex = int(np.flatnonzero(~finite)[0])
@@ -282,25 +297,33 @@ def _named(class_ids: Sequence[int]) -> str:
 
 
 def _join_vertices(
-    polylines: list[np.ndarray], where: Callable[[int], tuple[str, int]], source: str, what: str
+    polylines: list[np.ndarray],
+    where: Callable[[int], tuple[str, int]],
+    source: str,
+    what: str,
+    dims: int,
 ) -> np.ndarray:
-    """All vertices end to end as float64 [T, 2] (x, y of [K, >= 2] polylines)."""
+    """All vertices end to end as float64 [T, dims] (the first dims columns of [K, >= dims]
+    polylines)."""
     if not polylines:
-        return np.zeros((0, 2))
+        return np.zeros((0, dims))
     try:
         vertices = np.concatenate(polylines, axis=0, dtype=np.float64)
-        if vertices.ndim == 2 and vertices.shape[1] >= 2:
-            return vertices[:, :2]
+        if vertices.ndim == 2 and vertices.shape[1] >= dims:
+            return vertices[:, :dims]
     except ValueError:
         pass  # mixed widths or bad shapes: look at each polyline below
     arrays = [np.asarray(p, np.float64) for p in polylines]
     for line, array in enumerate(arrays):
-        if array.ndim != 2 or array.shape[1] < 2:
+        if array.ndim != 2 or array.shape[1] < dims:
             sid, index = where(line)
+            hint = " (3D scoring needs x, y, z)" if dims == 3 else ""
             raise InputError(
-                source, sid, f"{what} {index}: polyline of shape {array.shape}, want [K, 2]"
+                source,
+                sid,
+                f"{what} {index}: polyline of shape {array.shape}, want [K, {dims}]{hint}",
             )
-    return np.concatenate([array[:, :2] for array in arrays])
+    return np.concatenate([array[:, :dims] for array in arrays])
 
 
 def _check_scores(score: np.ndarray, num_classes: int, sample_id: str, source: str) -> None:
@@ -319,6 +342,7 @@ def _summarize(
     evaluated: tuple[float, ...],
     requested: tuple[float, ...],
     num_samples: int,
+    dims: int,
 ) -> EvalResult:
     frame = np.concatenate([o.frame for o in outcomes] or [np.zeros(0, np.int64)])
     rank = np.concatenate([o.rank for o in outcomes] or [np.zeros(0, np.int64)])
@@ -351,4 +375,5 @@ def _summarize(
         num_samples=num_samples,
         num_gt=num_gt,
         num_pred=num_pred,
+        dims=dims,
     )

@@ -1,7 +1,9 @@
-"""Evaluation GT from a cache directory: per sample, class ids and 2D polylines.
+"""Evaluation GT from a cache directory: per sample, class ids and polylines.
 
-Reads only the columns the metric needs (sample_id, instance_class, instance_polyline; x, y of
-the stored float32 vertices) through `mapdata.cache.reader.MapCache`, in the cache's row order.
+Reads only the columns the metric needs (sample_id, instance_class, instance_polyline: the
+stored float32 x, y, z vertices) through `mapdata.cache.reader.MapCache`, in the cache's row
+order. A cache is "3D" when some selected GT vertex has z != 0 (AV2 keeps the map's heights;
+nuScenes maps are 2D and stored with z = 0): that is where 3D scoring means something.
 """
 
 from __future__ import annotations
@@ -22,23 +24,33 @@ GT_COLUMNS = ("sample_id", "instance_class", "instance_polyline")
 
 @dataclass(frozen=True)
 class GTSelection:
-    """The evaluated GT frames, the ids of every frame of the cache (selected or not), and the
-    cache's classes (its config's: the classes `evaluate_map` scores by default)."""
+    """The evaluated GT frames (polylines [K, 3]: x, y, z), the ids of every frame of the
+    cache (selected or not), the cache's classes (its config's: the classes `evaluate_map`
+    scores by default), and whether the selected GT has any z != 0 (a 3D cache)."""
 
     frames: dict[str, GTFrame]
     cache_ids: frozenset[str]
     classes: tuple[str, ...]
+    has_z: bool
 
 
 def load_gt(
-    cache_dir: str | Path, *, interval: int = 1, interval_scope: str = "split"
+    cache_dir: str | Path, *, interval: int = 1, interval_scope: str = "split", dims: int = 2
 ) -> dict[str, GTFrame]:
-    """{sample_id: (classes int64 [N], N polylines [K, 2] float64)} of the selected samples.
+    """{sample_id: (classes int64 [N], N polylines [K, dims] float64)} of the selected samples
+    (dims 2: x, y; 3: x, y, z).
 
     `interval` / `interval_scope` select frames as `MapCache` does: by default every k-th
     frame of the whole split by timestamp (the AV2 baseline validates on every 4th).
     """
-    return read_gt(cache_dir, interval=interval, interval_scope=interval_scope).frames
+    if dims not in (2, 3):
+        raise ValueError(f"dims must be 2 or 3, got {dims}")
+    frames = read_gt(cache_dir, interval=interval, interval_scope=interval_scope).frames
+    if dims == 3:
+        return frames
+    return {
+        sid: (classes, [line[:, :2] for line in lines]) for sid, (classes, lines) in frames.items()
+    }
 
 
 def read_gt(
@@ -64,6 +76,7 @@ def read_gt(
             f"{classes_per_row[row]} instance classes but {lines.row_counts()[row]} polylines",
         )
     classes = np.split(class_id, class_start[1:-1])
-    polylines = lines.split_rows(2)
+    polylines = lines.split_rows(3)
     frames = {sid: (classes[row], polylines[row]) for row, sid in enumerate(sample_ids)}
-    return GTSelection(frames, frozenset(cache.all_sample_ids), cache.config.classes)
+    has_z = bool(np.any(lines.vertices[:, 2] != 0.0))
+    return GTSelection(frames, frozenset(cache.all_sample_ids), cache.config.classes, has_z)

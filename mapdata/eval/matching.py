@@ -5,11 +5,12 @@ class, then, per threshold tau, a true positive if that CD <= tau and no higher-
 prediction of the frame took the same GT (no fall-back to a second-best GT), as GT_SPEC says.
 
 Pairs are pruned before any distance is computed, by two lower bounds of the CD (gap of the
-line boxes, then the chunk-box bound of `chamfer`): a pruned pair has CD > max tau, so it can
-never be a match, and whenever it would have been the nearest GT the prediction is a false positive
-either way. CDs come from `chamfer_fast`; whenever a decision (which GT is nearest, which side
-of a threshold) lies within its error bound, the pairs involved are recomputed with
-`chamfer_exact`, so results equal those of the literal definition.
+line boxes, then the chunk-box bound of `chamfer`; both 2D, which bound a 3D CD as well): a
+pruned pair has CD > max tau, so it can never be a match, and whenever it would have been the
+nearest GT the prediction is a false positive either way. CDs come from `chamfer_fast`;
+whenever a decision (which GT is nearest, which side of a threshold) lies within its error
+bound, the pairs involved are recomputed with `chamfer_exact`, so results equal those of the
+literal definition.
 """
 
 from __future__ import annotations
@@ -26,12 +27,14 @@ _PRUNE_MARGIN = 1e-9
 
 @dataclass(frozen=True)
 class LineSet:
-    """Resampled lines of a batch of frames: frame index [N], class id [N], x and y [N, M]."""
+    """Resampled lines of a batch of frames: frame index [N], class id [N], x and y [N, M],
+    and z [N, M] when the distance is 3D (None: 2D)."""
 
     frame: np.ndarray
     class_id: np.ndarray
     x: np.ndarray
     y: np.ndarray
+    z: np.ndarray | None = None
 
 
 def candidate_pairs(pred: LineSet, gt: LineSet) -> tuple[np.ndarray, np.ndarray]:
@@ -95,7 +98,9 @@ def nearest_gt(pred: LineSet, gt: LineSet, thresholds: np.ndarray) -> tuple[np.n
     if len(pred_index) == 0:
         return best, best_cd
 
-    value, bound = chamfer.chamfer_fast(pred.x, pred.y, gt.x, gt.y, pred_index, gt_index)
+    value, bound = chamfer.chamfer_fast(
+        pred.x, pred.y, gt.x, gt.y, pred_index, gt_index, pred.z, gt.z
+    )
 
     # Per prediction: smallest value and largest error bound over its pairs.
     starts = np.flatnonzero(np.r_[True, pred_index[1:] != pred_index[:-1]])
@@ -113,7 +118,9 @@ def nearest_gt(pred: LineSet, gt: LineSet, thresholds: np.ndarray) -> tuple[np.n
     if recompute.any():
         value = value.copy()
         pi, gi = pred_index[recompute], gt_index[recompute]
-        value[recompute] = chamfer.chamfer_exact(pred.x[pi], pred.y[pi], gt.x[gi], gt.y[gi])
+        pz = None if pred.z is None else pred.z[pi]
+        gz = None if gt.z is None else gt.z[gi]
+        value[recompute] = chamfer.chamfer_exact(pred.x[pi], pred.y[pi], gt.x[gi], gt.y[gi], pz, gz)
         # A non-contender can never be nearest; keep it out of the exact argmin.
         value[~contender & unsettled[pair_owner]] = np.inf
 

@@ -1,10 +1,12 @@
-"""Arc-length resampling of many 2D polylines at once, for the Chamfer-AP evaluation.
+"""Arc-length resampling of many polylines at once, for the Chamfer-AP evaluation.
 
 The evaluation resamples GT and predicted lines to 100 points equally spaced by arc length,
 endpoints included (as the baseline does with shapely's `interpolate`), and compares the point
-sets. This is one vectorized numpy pass over all vertices of a batch: no loop over lines or
-points. Unlike the training GT's `mapdata.resample`, points are not clamped to the ROI, the
-input may be flat (vertices end to end, as read from Parquet) and x and y come back as separate
+sets. The arc length is always the 2D one (x, y); a z column, when asked for, is interpolated
+along it, as shapely (GEOS) does for 3D lines in the baseline's AV2 3D protocol. This is one
+vectorized numpy pass over all vertices of a batch: no loop over lines or points. Unlike the
+training GT's `mapdata.resample`, points are not clamped to the ROI, the input may be flat
+(vertices end to end, as read from Parquet) and the coordinates come back as separate
 contiguous arrays, the layout the Chamfer kernels want; it is about 3x faster on this job.
 """
 
@@ -43,10 +45,22 @@ def resample_flat_xy(
     vertices: np.ndarray, counts: np.ndarray, num_points: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """`resample_flat` as two contiguous float64 [N, num_points] arrays, x and y."""
+    x, y = resample_flat_coordinates(vertices, counts, num_points, 2)
+    return x, y
+
+
+def resample_flat_coordinates(
+    vertices: np.ndarray, counts: np.ndarray, num_points: int, dims: int
+) -> tuple[np.ndarray, ...]:
+    """The first `dims` (2 or 3) coordinates of lines stored end to end (vertices [T, >= dims],
+    counts [N], each >= 2), resampled by 2D arc length: `dims` contiguous float64
+    [N, num_points] arrays (x, y, then z interpolated along the 2D arc)."""
     if num_points < 2:
         raise ValueError(f"num_points must be >= 2, got {num_points}")
+    if dims not in (2, 3):
+        raise ValueError(f"dims must be 2 or 3, got {dims}")
     if len(counts) == 0:
-        return np.zeros((0, num_points)), np.zeros((0, num_points))
+        return tuple(np.zeros((0, num_points)) for _ in range(dims))
     vertices = np.asarray(vertices, np.float64)
     counts = np.asarray(counts, np.int64)
     starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
@@ -77,7 +91,11 @@ def resample_flat_xy(
         before = np.ceil(arc / spacing[line_of_vertex])
     # A line so short that its spacing underflows to 0 is treated as a point (no NaN targets).
     before = np.where(spacing[line_of_vertex] > 0.0, before, 0.0)
+    # A line of zero 2D length puts every target on its first vertex (all its vertices share
+    # x and y; z is the first vertex's, as shapely's `interpolate` gives).
+    before = np.where(total[line_of_vertex] > 0.0, before, num_points - 1)
     before = np.clip(before, 0, num_points - 1).astype(np.int64)
+    before[starts] = 0
     before[ends] = num_points - 1
     per_vertex = np.empty_like(before)
     per_vertex[:-1] = before[1:] - before[:-1]
@@ -88,15 +106,24 @@ def resample_flat_xy(
     # step per metre of arc (0 on zero-length steps and at a line's last vertex).
     moving = lengths > 0.0
     safe_length = np.where(moving, lengths, 1.0)
-    slope_x = np.where(moving, step_x / safe_length, 0.0)
-    slope_y = np.where(moving, step_y / safe_length, 0.0)
-    offset_x = vx - arc * slope_x
-    offset_y = vy - arc * slope_y
     target = (np.arange(num_points)[None, :] * spacing[:, None]).ravel()
     shape = (len(counts), num_points)
-    x = (offset_x[step] + target * slope_x[step]).reshape(shape)
-    y = (offset_y[step] + target * slope_y[step]).reshape(shape)
-    for values, coordinate in ((x, vx), (y, vy)):  # exact endpoints, even for tiny lines
+    coordinates = [vx, vy]
+    steps = [step_x, step_y]
+    if dims == 3:
+        vz = np.ascontiguousarray(vertices[:, 2])
+        step_z = np.append(np.diff(vz), 0.0)
+        step_z[ends] = 0.0
+        coordinates.append(vz)
+        steps.append(step_z)
+    # Exact endpoints, even for tiny lines (a zero-length line's last point is its first).
+    last = np.where(total > 0.0, ends, starts)
+    resampled = []
+    for coordinate, delta in zip(coordinates, steps, strict=True):
+        slope = np.where(moving, delta / safe_length, 0.0)
+        offset = coordinate - arc * slope
+        values = (offset[step] + target * slope[step]).reshape(shape)
         values[:, 0] = coordinate[starts]
-        values[:, -1] = coordinate[ends]
-    return x, y
+        values[:, -1] = coordinate[last]
+        resampled.append(values)
+    return tuple(resampled)

@@ -5,6 +5,12 @@
 nearest GT by a strict `<` scan, greedy matching in score order per frame, a pooled ranking
 and the VOC area by explicit loops. No pruning, no batching: it is the yardstick the fast path
 (`mapdata.eval`) is checked against, in the tests and in scripts/bench_eval.py.
+
+`code_size=3` is the baseline's AV2 3D protocol (hustvl/MapTR maptrv2, `map_utils/mean_ap.py`
+`get_cls_results` with code_size 3, `tpfp_chamfer.custom_polyline_score`), transcribed as it
+does it: `LineString` of the x, y, z points, `np.linspace(0, line.length, 100)` (shapely's
+length is the 2D one), `list(line.interpolate(d).coords)` reshaped to [-1, 3] (GEOS
+interpolates z), and scipy's `cdist(..., 'euclidean')` over the 3D points.
 """
 
 from __future__ import annotations
@@ -13,6 +19,8 @@ import math
 
 import numpy as np
 import shapely
+from scipy.spatial import distance
+from shapely.geometry import LineString
 
 CLASSES = ("divider", "ped_crossing", "boundary")
 THRESHOLDS = (0.2, 0.5, 1.0, 1.5)
@@ -22,6 +30,19 @@ def reference_resample(polyline: np.ndarray, num_points: int = 100) -> np.ndarra
     line = shapely.LineString(np.asarray(polyline, np.float64)[:, :2])
     distances = np.linspace(0.0, line.length, num_points)
     return np.array([line.interpolate(d).coords[0] for d in distances])
+
+
+def reference_resample_3d(polyline: np.ndarray, num_points: int = 100) -> np.ndarray:
+    """The baseline's `get_cls_results` resampling with code_size 3."""
+    line = LineString(np.asarray(polyline, np.float64)[:, :3])
+    distances = np.linspace(0, line.length, num_points)
+    return np.array([list(line.interpolate(d).coords) for d in distances]).reshape(-1, 3)
+
+
+def reference_chamfer_3d(points_a: np.ndarray, points_b: np.ndarray) -> float:
+    """The baseline's `custom_polyline_score` Chamfer of one pair (positive, not negated)."""
+    dist_mat = distance.cdist(points_a, points_b, "euclidean")
+    return (dist_mat.min(-1).mean() + dist_mat.min(-2).mean()) / 2
 
 
 def reference_chamfer(points_a: np.ndarray, points_b: np.ndarray) -> float:
@@ -49,8 +70,13 @@ def reference_average_precision(ranked_tp: list[bool], num_gt: int) -> float:
     )
 
 
-def reference_evaluate(gt: dict, pred: dict, thresholds: tuple[float, ...] = THRESHOLDS) -> dict:
-    """{"ap": {class: {"0.5": AP}}, "mAP_1", "mAP_2"} by loops; ties as documented."""
+def reference_evaluate(
+    gt: dict, pred: dict, thresholds: tuple[float, ...] = THRESHOLDS, code_size: int = 2
+) -> dict:
+    """{"ap": {class: {"0.5": AP}}, "mAP_1", "mAP_2"} by loops; ties as documented.
+    `code_size` 3: the distances of the baseline's AV2 3D protocol (module docstring)."""
+    resample = reference_resample_3d if code_size == 3 else reference_resample
+    chamfer = reference_chamfer_3d if code_size == 3 else reference_chamfer
     ap: dict[str, dict[str, float]] = {}
     for class_id, name in enumerate(CLASSES):
         ap[name] = {}
@@ -59,19 +85,15 @@ def reference_evaluate(gt: dict, pred: dict, thresholds: tuple[float, ...] = THR
         num_gt = 0
         for sample_id in sorted(gt):
             gt_classes, gt_lines = gt[sample_id]
-            gts = [
-                reference_resample(g)
-                for c, g in zip(gt_classes, gt_lines, strict=True)
-                if c == class_id
-            ]
+            gts = [resample(g) for c, g in zip(gt_classes, gt_lines, strict=True) if c == class_id]
             num_gt += len(gts)
             preds = []
             if sample_id in pred:
                 classes, scores, lines = pred[sample_id]
                 for index, (c, s, line) in enumerate(zip(classes, scores, lines, strict=True)):
                     if c == class_id:
-                        points = reference_resample(line)
-                        cds = [reference_chamfer(points, g) for g in gts]
+                        points = resample(line)
+                        cds = [chamfer(points, g) for g in gts]
                         preds.append((float(s), index, cds))
             frames.append((sample_id, len(gts), preds))
         for threshold in thresholds:
