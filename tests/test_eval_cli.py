@@ -162,20 +162,20 @@ def test_empty_cache_loads_as_no_frames(tmp_path: Path) -> None:
 def test_cli_unwritable_json_exits_2_before_the_work(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
-    """A --json that cannot be written (a directory, a missing directory) is a bad argument:
-    exit 2 with one line, before the GT or the predictions are read (issue 22)."""
+    """A --json that cannot be written (a directory, a file in a missing directory) is a bad
+    argument: exit 2 with one line, before anything is evaluated (issue 22)."""
     cache = write_cache(tmp_path / "cache", GT_FRAMES)
     pred = tmp_path / "pred.parquet"
     write_predictions(pred, predictions(shift=0.0))
     missing = tmp_path / "no-such-dir" / "r.json"
-    for out, problem in ((missing, "does not exist"), (tmp_path, "is a directory")):
-        argv = ["--gt", str(tmp_path / "no-cache"), "--pred", str(pred), "--json", str(out)]
-        assert main(argv) == 2
+    for out, problem in (
+        (missing, f"directory {missing.parent} does not exist"),
+        (tmp_path, "is a directory"),
+    ):
+        assert main(["--gt", str(cache), "--pred", str(pred), "--json", str(out)]) == 2
         captured = capsys.readouterr()
-        assert captured.err.strip() == f"evaluate_map: bad --json {out}: {problem}" or (
-            problem in captured.err and len(captured.err.strip().splitlines()) == 1
-        )
-        assert captured.out == ""  # nothing evaluated: the missing cache was never read
+        assert captured.err == f"evaluate_map: bad --json {out}: {problem}\n"
+        assert captured.out == ""  # no table: nothing was evaluated
     assert main(["--gt", str(cache), "--pred", str(pred), "--workers", "0"]) == 2
 
 

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import copy
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -69,8 +72,10 @@ def test_gt_round_trip_scores_map_1(
     assert import_main(["--results", str(results), "--gt", str(gt_dir), "--out", str(pred)]) == 0
     summary = capsys.readouterr().out.strip().splitlines()[-1]
     cache = MapCache(gt_dir)
-    assert summary.startswith(f"imported {len(cache)} samples") and f"({dataset})" in summary
-    # The imported polylines are the cache's, back in its GT frame.
+    dims = 3 if dataset == "av2" else 2  # the baseline's AV2 annotation keeps z
+    assert summary.startswith(f"imported {len(cache)} samples")
+    assert f"({dataset}, {dims}D points)" in summary
+    # The imported polylines are the cache's, back in its GT frame (z kept for AV2).
     imported = read_predictions(pred)
     assert list(imported) == cache.sample_ids
     total = 0
@@ -80,7 +85,7 @@ def test_gt_round_trip_scores_map_1(
         assert classes.tolist() == sample.instance_class[order].tolist()
         assert (scores == 1.0).all()
         for line, row in zip(polylines, order, strict=True):
-            np.testing.assert_allclose(line, sample.instance_polyline[row][:, :2], atol=1e-5)
+            np.testing.assert_allclose(line, sample.instance_polyline[row][:, :dims], atol=1e-5)
         total += len(classes)
     assert total > 20
     out_json = tmp_path / "ap.json"
@@ -88,12 +93,16 @@ def test_gt_round_trip_scores_map_1(
     assert evaluate_main(argv) == 0
     ap = json.loads(out_json.read_text())
     assert ap["mAP_1"] == 1.0 and ap["mAP_2"] == 1.0 and ap["num_samples"] == len(cache)
+    assert ap["dims"] == dims
 
 
 def test_axes_and_tokens_hand_examples() -> None:
     # 10 m forward, 2 m left is (x right, y forward) = (-2, 10) in nuScenes' MapTR axes.
     assert gt_frame_from_maptr("nuscenes", np.array([[-2.0, 10.0]])).tolist() == [[10.0, 2.0]]
-    assert gt_frame_from_maptr("av2", np.array([[10.0, 2.0, 0.5]])).tolist() == [[10.0, 2.0]]
+    assert gt_frame_from_maptr("av2", np.array([[10.0, 2.0, 0.5]])).tolist() == [[10.0, 2.0, 0.5]]
+    assert gt_frame_from_maptr("nuscenes", np.array([[-2.0, 10.0, 0.5]])).tolist() == [
+        [10.0, 2.0, 0.5]
+    ]
     log = "7fab2350-2c8b-3a8e-8b58-3d7ad8bbc3e9"
     assert sample_id_of_token("av2", f"{log}_315966265259836000") == f"{log}/315966265259836000"
     assert sample_id_of_token("nuscenes", "ca9a282c9e77460f8360f564131a8af5") == (
@@ -224,3 +233,98 @@ def test_centerlines_import_as_class_3_into_a_four_class_cache(
     assert evaluate_main(["--gt", str(gt_dir), "--pred", str(pred), "--json", str(out_json)]) == 0
     ap = json.loads(out_json.read_text())
     assert list(ap["ap"]) == list(ALL_CLASS_NAMES) and ap["mAP_1"] == 1.0
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("pts", 1e39),
+        ("pts", -1e39),
+        ("pts", float("nan")),
+        ("confidence_level", 1e39),
+        ("confidence_level", float("nan")),
+    ],
+)
+def test_values_outside_float32_exit_2_naming_file_sample_and_field(
+    caches: dict[str, Path], tmp_path: Path, field: str, value: float
+) -> None:
+    """1e39 is finite in the JSON (float64) but inf in the predictions file's float32: refused
+    like NaN, with exit 2 and a message naming the file, the sample and the field (issue 22).
+    A real subprocess, as a user runs it."""
+    gt_dir = caches["av2"]
+    document = gt_as_results(gt_dir)
+    record = next(r for r in document["results"] if r["vectors"])
+    vector = record["vectors"][0]
+    if field == "pts":
+        vector["pts"][1][0] = value
+    else:
+        vector["confidence_level"] = value
+    results = tmp_path / "huge.json"
+    results.write_text(json.dumps(document))
+    pred = tmp_path / "pred.parquet"
+    completed = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mapdata.cli.import_maptr_results",
+            "--results",
+            str(results),
+            "--gt",
+            str(gt_dir),
+            "--out",
+            str(pred),
+        ],
+        env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])},
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert completed.returncode == 2, completed.stderr
+    error = completed.stderr.strip().splitlines()[-1]
+    assert error.startswith("import_maptr_results: bad input:")
+    assert str(results) in error and record["sample_token"] in error and f"'{field}'" in error
+    assert "Traceback" not in completed.stderr
+    assert not pred.exists()
+
+
+def test_mixed_2d_and_3d_points_are_refused(
+    caches: dict[str, Path], tmp_path: Path, capsys
+) -> None:
+    gt_dir = caches["av2"]
+    document = gt_as_results(gt_dir)
+    vectors = [v for r in document["results"] for v in r["vectors"]]
+    vectors[1]["pts"] = [point[:2] for point in vectors[1]["pts"]]
+    results = tmp_path / "mixed.json"
+    results.write_text(json.dumps(document))
+    pred = tmp_path / "pred.parquet"
+    assert import_main(["--results", str(results), "--gt", str(gt_dir), "--out", str(pred)]) == 2
+    error = capsys.readouterr().err
+    assert "2 coordinates per point" in error and "all 2D or all 3D" in error
+    assert not pred.exists()
+
+
+def test_3d_results_with_z_errors_score_in_3d(
+    caches: dict[str, Path], tmp_path: Path, capsys
+) -> None:
+    """The AV2 GT as results with z shifted by 1.2 m: imported as 3D, `evaluate_map` scores
+    in 3D by default (a 1.2 m CD: no TP at 0.2 / 0.5 / 1.0 m), 2D with --dims 2 (mAP 1)."""
+    gt_dir = caches["av2"]
+    document = gt_as_results(gt_dir)
+    for record in document["results"]:
+        for vector in record["vectors"]:
+            vector["pts"] = [[x, y, z + 1.2] for x, y, z in vector["pts"]]
+    results = tmp_path / "results.json"
+    results.write_text(json.dumps(document))
+    pred = tmp_path / "pred.parquet"
+    assert import_main(["--results", str(results), "--gt", str(gt_dir), "--out", str(pred)]) == 0
+    assert "3D points" in capsys.readouterr().out
+    out_json = tmp_path / "ap.json"
+    base = ["--gt", str(gt_dir), "--pred", str(pred), "--json", str(out_json)]
+    assert evaluate_main(base) == 0
+    three = json.loads(out_json.read_text())
+    assert "scoring in 3D (x, y, z)" in capsys.readouterr().err
+    assert three["dims"] == 3 and three["mAP_1"] == 0.0
+    assert all(per["1.5"] == 1.0 for per in three["ap"].values())
+    assert evaluate_main([*base, "--dims", "2"]) == 0
+    two = json.loads(out_json.read_text())
+    assert two["dims"] == 2 and two["mAP_1"] == 1.0

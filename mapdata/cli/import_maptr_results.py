@@ -5,7 +5,9 @@
 
 RESULTS.json is what the baseline's `format_results` writes (nuscmap_results.json /
 av2map_results.json); CACHE_DIR the GT cache of the same split, which gives the sample ids and
-the dataset's axes. Then `evaluate_map --gt CACHE_DIR --pred PRED.parquet` scores the model.
+the dataset's axes. Points with z (AV2's code_size 3) are written as 3D predictions, which
+`evaluate_map` scores in 3D on a 3D cache. Then `evaluate_map --gt CACHE_DIR --pred
+PRED.parquet` scores the model.
 Exit codes: 0 done, 1 failed (cannot write), 2 bad arguments or bad input (the message names
 the file, the record and the problem).
 """
@@ -51,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROG}: bad input: {error}", file=sys.stderr)
         return 2
     try:
-        write_predictions(args.out, imported.predictions)
+        write_predictions(args.out, imported.predictions, dims=imported.dims)
     except OSError as error:
         print(f"{PROG}: cannot write {args.out}: {error}", file=sys.stderr)
         return 1
@@ -59,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     details = ", ".join(f"{name}: {count}" for name, count in imported.skipped_by_class.items())
     print(
         f"imported {len(imported.predictions)} samples, {imported.num_predictions} predictions "
-        f"({imported.dataset}) into {args.out}; skipped {skipped} predictions"
+        f"({imported.dataset}, {imported.dims}D points) into {args.out}; "
+        f"skipped {skipped} predictions"
         + (f" ({details})" if details else "")
         + f"; {imported.gt_without_result} GT samples without a result record;"
         f" {time.perf_counter() - started:.1f} s"

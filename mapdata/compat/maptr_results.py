@@ -8,7 +8,10 @@ each record to a sample id of a GT cache (nuScenes: the sample token itself; AV2
 each class to our id (by `cls_name` when present, else `type`; a class the GT cache's config
 lacks, such as MapTRv2's centerline against a three-class cache, is an error or skipped and
 counted), and the points to the cache's
-GT frame (nuScenes (x right, y forward) -> (x forward, y left); AV2 unchanged, z dropped).
+GT frame (nuScenes (x right, y forward) -> (x forward, y left); AV2 unchanged), keeping z
+where the file has it: a file of [x, y, z] points (the baseline's AV2 code_size 3) imports as
+3D predictions, one of [x, y] points as 2D; a file mixing both is refused. Values must be
+finite in float32, the predictions file's type (1e39 would become inf).
 Anything else is an InputError naming the file, the record and the problem.
 """
 
@@ -44,6 +47,7 @@ class ImportedResults:
     dataset: str
     skipped_by_class: dict[str, int] = field(default_factory=dict)
     gt_without_result: int = 0
+    dims: int = 2  # 3 when the file's points have z (polylines [K, 3]), else 2
 
     @property
     def num_predictions(self) -> int:
@@ -51,11 +55,11 @@ class ImportedResults:
 
 
 def gt_frame_from_maptr(dataset: str, points: np.ndarray) -> np.ndarray:
-    """[K, >= 2] MapTR-axes points -> [K, 2] in our GT frame (x forward, y left): nuScenes
-    (x right, y forward) = (-y, x) inverted; AV2 shares our axes."""
+    """[K, 2 or 3] MapTR-axes points -> the same shape in our GT frame (x forward, y left, z
+    kept): nuScenes (x right, y forward) = (-y, x) inverted; AV2 shares our axes."""
     if dataset == "nuscenes":
-        return np.stack([points[:, 1], -points[:, 0]], axis=1)
-    return points[:, :2].copy()
+        return np.column_stack([points[:, 1], -points[:, 0], points[:, 2:]])
+    return points.copy()
 
 
 def sample_id_of_token(dataset: str, token: str) -> str:
@@ -89,6 +93,7 @@ def import_maptr_results(
     records = _records(_load_json(path), path)
     predictions: dict[str, PredFrame] = {}
     skipped: dict[str, int] = {}
+    widths = _PointWidths(path)
     bar = tqdm(records, desc="import", unit="sample", disable=not progress)
     for position, record in enumerate(bar):
         where = f"results[{position}]"
@@ -110,11 +115,45 @@ def import_maptr_results(
         if not isinstance(vectors, list):
             raise InputError(path, where, "'vectors' must be a list")
         predictions[sample_id] = _frame(
-            vectors, dataset, classes, path, where, skipped if skip_unknown_classes else None
+            vectors,
+            dataset,
+            classes,
+            path,
+            where,
+            skipped if skip_unknown_classes else None,
+            widths,
         )
     return ImportedResults(
-        predictions, dataset, dict(sorted(skipped.items())), len(known_ids - set(predictions))
+        predictions,
+        dataset,
+        dict(sorted(skipped.items())),
+        len(known_ids - set(predictions)),
+        widths.dims,
     )
+
+
+class _PointWidths:
+    """The coordinates per point of the file's imported vectors: one width for all of them,
+    an InputError naming the first vector that differs from the earlier ones."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self.first: tuple[int, str] | None = None
+
+    def check(self, width: int, at: str) -> None:
+        if self.first is None:
+            self.first = (width, at)
+        elif width != self.first[0]:
+            raise InputError(
+                self.path,
+                at,
+                f"'pts' has {width} coordinates per point but {self.first[1]} has "
+                f"{self.first[0]}: a results file is all 2D or all 3D",
+            )
+
+    @property
+    def dims(self) -> int:
+        return 2 if self.first is None else self.first[0]
 
 
 def _layout_dataset(name: str, gt_dir: str) -> str:
@@ -153,6 +192,7 @@ def _frame(
     path: str,
     where: str,
     skipped: dict[str, int] | None,
+    widths: _PointWidths,
 ) -> PredFrame:
     classes: list[int] = []
     scores: list[float] = []
@@ -174,7 +214,9 @@ def _frame(
             continue
         classes.append(class_id)
         scores.append(_score_of(vector, path, at))
-        polylines.append(gt_frame_from_maptr(dataset, _points_of(vector, path, at)))
+        points = _points_of(vector, path, at)
+        widths.check(points.shape[1], at)
+        polylines.append(gt_frame_from_maptr(dataset, points))
     return (
         np.array(classes, dtype=np.int64),
         np.array(scores, dtype=np.float64),
@@ -203,10 +245,21 @@ def _class_of(
     return None, f"type {label}"
 
 
+# The predictions file stores float32: a larger magnitude would be written as +-inf.
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
 def _score_of(vector: dict[str, Any], path: str, at: str) -> float:
     score = vector.get("confidence_level")
-    if isinstance(score, bool) or not isinstance(score, int | float) or not math.isfinite(score):
-        raise InputError(path, at, f"'confidence_level' must be a finite number, got {score!r}")
+    if (
+        isinstance(score, bool)
+        or not isinstance(score, int | float)
+        or not math.isfinite(score)
+        or abs(score) > _FLOAT32_MAX
+    ):
+        raise InputError(
+            path, at, f"'confidence_level' must be a finite float32 number, got {score!r}"
+        )
     return float(score)
 
 
@@ -223,6 +276,12 @@ def _points_of(vector: dict[str, Any], path: str, at: str) -> np.ndarray:
         raise InputError(path, at, f"'pts' has {len(points)} point(s), needs >= 2")
     if not np.isfinite(points).all():
         raise InputError(path, at, "'pts' has non-finite coordinates")
+    too_large = np.abs(points) > _FLOAT32_MAX
+    if too_large.any():
+        value = points[too_large][0]
+        raise InputError(
+            path, at, f"'pts' has a coordinate ({value!r}) too large for float32 (it would be inf)"
+        )
     count = vector.get("pts_num")
     if count is not None and count != len(points):
         raise InputError(path, at, f"'pts_num' is {count!r} but 'pts' has {len(points)} points")
