@@ -6,8 +6,11 @@ gently curved longitudinal lines, ped crossings as closed rectangles, prediction
 20-point copies of most GT (some with the wrong class, some duplicated) plus random lines.
 The reference (tests/reference/eval.py: python loops, shapely resampling, one CD per pair)
 is too slow for every frame: it runs on a subset and its time is extrapolated per frame.
+`--dims 3` gives every line a z (on a tilted ground plane per frame; each prediction off it
+by up to 0.6 m) and scores in 3D, the reference with the baseline's code_size 3.
 
     PYTHONPATH=. python scripts/bench_eval.py [--frames 6019] [--reference-frames 50] [--quick]
+                                              [--dims 2|3]
 """
 
 from __future__ import annotations
@@ -91,13 +94,30 @@ def make_frame(rng: np.random.Generator) -> tuple[tuple, tuple]:
     return (gt_classes, gt_lines), pred
 
 
-def make_job(num_frames: int, seed: int = 0) -> tuple[dict, dict]:
+def make_job(num_frames: int, seed: int = 0, dims: int = 2) -> tuple[dict, dict]:
     rng = np.random.default_rng(seed)
     gt, pred = {}, {}
     for index in range(num_frames):
         sample_id = f"frame-{index:05d}"
         gt[sample_id], pred[sample_id] = make_frame(rng)
+    if dims == 3:  # heights from their own stream: the 2D job stays the same
+        heights = np.random.default_rng(seed + 1)
+        for sample_id in gt:
+            ground = heights.normal(0.0, (1.0, 0.02, 0.02))  # a tilted plane per frame
+            classes, lines = gt[sample_id]
+            gt[sample_id] = (classes, [_lift(line, ground, heights, 0.0) for line in lines])
+            classes, scores, lines = pred[sample_id]
+            lifted = [_lift(line, ground, heights, 0.6) for line in lines]
+            pred[sample_id] = (classes, scores, lifted)
     return gt, pred
+
+
+def _lift(
+    line: np.ndarray, ground: np.ndarray, rng: np.random.Generator, error: float
+) -> np.ndarray:
+    """The line with z on the frame's ground plane, offset by up to +-`error` metres."""
+    z = ground[0] + line @ ground[1:] + rng.uniform(-error, error)
+    return np.column_stack([line, z])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -107,20 +127,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    parser.add_argument("--dims", type=int, choices=(2, 3), default=2, help="2D or 3D scoring")
     args = parse_args(parser, argv, QUICK_ARGS)
 
-    gt, pred = make_job(args.frames)
+    gt, pred = make_job(args.frames, dims=args.dims)
     num_pred = sum(len(p[0]) for p in pred.values())
     num_gt = sum(len(g[0]) for g in gt.values())
-    full = medians(lambda: evaluate(gt, pred, workers=args.workers), args.repeats)
+    full = medians(lambda: evaluate(gt, pred, workers=args.workers, dims=args.dims), args.repeats)
     wall, cpu, fast = full.wall, full.cpu, full.result
 
     subset = sorted(gt)[: args.reference_frames]
     sub_gt = {sid: gt[sid] for sid in subset}
     sub_pred = {sid: pred[sid] for sid in subset}
-    ref = medians(lambda: reference_evaluate(sub_gt, sub_pred), 1)
+    ref = medians(lambda: reference_evaluate(sub_gt, sub_pred, code_size=args.dims), 1)
     ref_wall, ref_cpu, reference = ref.wall, ref.cpu, ref.result
-    sub = medians(lambda: evaluate(sub_gt, sub_pred), args.repeats)
+    sub = medians(lambda: evaluate(sub_gt, sub_pred, dims=args.dims), args.repeats)
     sub_cpu, sub_fast = sub.cpu, sub.result
     per_frame = ref_cpu / len(subset)
     worst = max(
@@ -133,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
         ("reference", f"first {len(subset)}", ref_wall, ref_cpu, per_frame),
     ]
     notes = [
-        f"job: {args.frames} frames, {num_gt} GT, {num_pred} predictions; fast path: medians of "
+        f"job: {args.frames} frames ({args.dims}D), {num_gt} GT, {num_pred} predictions; "
+        "fast path: medians of "
         f"{args.repeats}; mAP_1 {fast.mAP_1:.4f}, mAP_2 {fast.mAP_2:.4f}",
         f"reference extrapolated to {args.frames} frames: {per_frame * args.frames:.0f} s CPU",
         f"speed-up, CPU per frame: {per_frame / (cpu / args.frames):.0f}x over the full job, "
