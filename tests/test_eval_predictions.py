@@ -10,7 +10,13 @@ import pyarrow.parquet as pq
 import pytest
 
 from mapdata.errors import InputError
-from mapdata.eval.predictions import PREDICTIONS_SCHEMA, read_predictions, write_predictions
+from mapdata.eval.predictions import (
+    PREDICTIONS_SCHEMA,
+    predictions_dims,
+    predictions_schema,
+    read_predictions,
+    write_predictions,
+)
 
 
 def sample_predictions() -> dict:
@@ -141,3 +147,59 @@ def test_writer_refuses_class_ids_outside_the_classes(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="class ids"):
         write_predictions(tmp_path / "p.parquet", bad)
     assert not (tmp_path / "p.parquet").exists()
+
+
+def test_3d_round_trip_and_dims_from_the_schema(tmp_path: Path) -> None:
+    """The contract's 3D form: [3] points written with dims=3, read back [L, 3]; the 2D
+    writer keeps x, y of the same input."""
+    lifted = {
+        sid: (c, s, [np.column_stack([line, np.arange(len(line)) * 0.25]) for line in lines])
+        for sid, (c, s, lines) in sample_predictions().items()
+    }
+    three, two = tmp_path / "three.parquet", tmp_path / "two.parquet"
+    write_predictions(three, lifted, dims=3)
+    write_predictions(two, lifted)
+    assert pq.read_schema(three).remove_metadata().equals(predictions_schema(3))
+    assert (predictions_dims(three), predictions_dims(two)) == (3, 2)
+    for path, dims in ((three, 3), (two, 2)):
+        loaded = read_predictions(path)
+        for sample_id, (_, _, lines) in lifted.items():
+            for got, want in zip(loaded[sample_id][2], lines, strict=True):
+                np.testing.assert_array_equal(got, want[:, :dims].astype(np.float32))
+    flat = {"s": (np.array([0]), np.array([0.5]), [np.zeros((2, 2))])}
+    with pytest.raises(ValueError, match=r"want \[K, 3\]"):
+        write_predictions(tmp_path / "x.parquet", flat, dims=3)
+
+
+def test_other_point_sizes_are_refused(tmp_path: Path) -> None:
+    four = write_raw(
+        tmp_path / "four.parquet",
+        [
+            {
+                "sample_id": "s",
+                "pred_class": [0],
+                "pred_score": [0.5],
+                "pred_polyline": [[[0.0] * 4] * 2],
+            }
+        ],
+        predictions_schema(2).set(
+            3, pa.field("pred_polyline", pa.list_(pa.list_(pa.list_(pa.float32(), 4))))
+        ),
+    )
+    for read in (read_predictions, predictions_dims):
+        with pytest.raises(InputError, match=r"fixed_size_list<float32>\[2 or 3\]"):
+            read(four)
+
+
+@pytest.mark.parametrize("where", ["score", "point"])
+def test_writer_refuses_values_that_overflow_float32(tmp_path: Path, where: str) -> None:
+    """1e39 is finite in float64 but inf in the file's float32: never written."""
+    score, line = np.array([0.5]), np.array([[0.0, 0.0], [1.0, 0.0]])
+    if where == "score":
+        score = np.array([1e39])
+    else:
+        line = np.array([[0.0, 0.0], [1e39, 0.0]])
+    path = tmp_path / "huge.parquet"
+    with pytest.raises(ValueError, match="not finite in float32"):
+        write_predictions(path, {"s": (np.array([0]), score, [line])})
+    assert not path.exists()
