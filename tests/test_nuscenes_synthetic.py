@@ -7,6 +7,7 @@ import json
 import math
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import shapely
@@ -115,11 +116,17 @@ def test_lidar_and_camera_calibrations_follow_the_real_rig(written) -> None:
 
 
 def _digest(root: Path) -> str:
+    """Every file's name and content; a PNG by its decoded pixels, since the deflate stream
+    OpenCV's zlib writes for the same pixels differs between CPUs (SIMD code paths)."""
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*")):
         if path.is_file():
             digest.update(str(path.relative_to(root)).encode())
-            digest.update(path.read_bytes())
+            if path.suffix == ".png":
+                pixels = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+                digest.update(str(pixels.shape).encode() + pixels.tobytes())
+            else:
+                digest.update(path.read_bytes())
     return digest.hexdigest()
 
 
@@ -152,8 +159,10 @@ def test_city_scale_map() -> None:
     assert 2500 < extent[0] < 4500 and 2500 < extent[1] < 4500  # metres, like the real cities
 
 
-# The default writer's bytes before lane connectors existed (seed 5, 2 scenes of 3 samples).
-DEFAULT_DIGEST = "da452375afb29d30770ea3a8ab47dbbbd5986c040b4c8bf3e2f8808ce662a867"
+# The default writer's output before lane connectors existed (seed 5, 2 scenes of 3 samples).
+# Pinned by file bytes until d03c954 (where CI passed with it); re-pinned from d03c954's
+# writer with PNGs hashed by their pixels, the same content on every CPU.
+DEFAULT_DIGEST = "f57b4d72b14962ade4e74d034ae17455ba25c04d9341ddda087a5b72d874e2e9"
 
 
 def test_default_output_is_unchanged_by_the_lane_connector_option(tmp_path: Path) -> None:
