@@ -152,12 +152,16 @@ def test_city_scale_map() -> None:
     assert 2500 < extent[0] < 4500 and 2500 < extent[1] < 4500  # metres, like the real cities
 
 
-# The default writer's bytes before lane connectors existed (seed 5, 2 scenes of 3 samples).
+# The default writer's bytes before lane connectors existed (seed 5, 2 scenes of 3 samples),
+# before the lidar sweeps and the CAN bus expansion (switched off here: they leave every other
+# byte as it was, tests/test_nuscenes_synthetic_motion.py).
 DEFAULT_DIGEST = "da452375afb29d30770ea3a8ab47dbbbd5986c040b4c8bf3e2f8808ce662a867"
 
 
 def test_default_output_is_unchanged_by_the_lane_connector_option(tmp_path: Path) -> None:
-    write_nuscenes(tmp_path, num_scenes=2, samples_per_scene=3, seed=5)
+    write_nuscenes(
+        tmp_path, num_scenes=2, samples_per_scene=3, seed=5, lidar_sweeps=False, can_bus=False
+    )
     assert _digest(tmp_path) == DEFAULT_DIGEST
 
 

@@ -2,10 +2,12 @@
 
 Writes `VERSION/*.json` (all 13 tables), `maps/expansion/<location>.json` (map version 1.3),
 `maps/<token>.png` (drivable-area prior at 10 px/m, or a 1 x 1 placeholder), and empty
-placeholder sensor files. Scenes drive along the synthetic roads at 2 Hz with LIDAR_TOP and six
-cameras. Scene names are taken from the official splits of `nuscenes.utils.splits`, alternating
-between the two splits of the version (mini_train/mini_val, train/val; test for test), so the
-official splits select them. Same arguments, same bytes.
+placeholder sensor files. Scenes drive along the synthetic roads with 2 Hz key frames
+(LIDAR_TOP and six cameras), the 20 Hz LIDAR_TOP sweeps between them (`nuscenes_sweeps.py`) and
+the CAN bus expansion's 50 Hz pose messages (`can_bus/`, `nuscenes_can_bus.py`). Scene names
+are taken from the official splits of `nuscenes.utils.splits`, alternating between the two
+splits of the version (mini_train/mini_val, train/val; test for test), so the official splits
+select them. Same arguments, same bytes.
 """
 
 from __future__ import annotations
@@ -21,8 +23,11 @@ import numpy as np
 import shapely
 
 from mapdata.converters.nuscenes.tables import CAMERAS, TABLES
+from mapdata.synthetic.nuscenes_can_bus import write_can_bus
+from mapdata.synthetic.nuscenes_drive import Drive, quaternion_from_matrix, rotation
 from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
 from mapdata.synthetic.nuscenes_roads import LANE_WIDTH, RoadNetwork, generate_network
+from mapdata.synthetic.nuscenes_sweeps import write_lidar_sweeps
 
 LOCATIONS = (
     "singapore-onenorth",
@@ -73,38 +78,14 @@ def official_scene_names(version: str) -> list[str]:
     return names
 
 
-def _quaternion_from_matrix(r: np.ndarray) -> list[float]:
-    """[w, x, y, z] of a proper rotation matrix (nuScenes' quaternion convention)."""
-    w = math.sqrt(max(0.0, 1.0 + r[0, 0] + r[1, 1] + r[2, 2])) / 2
-    x = math.copysign(math.sqrt(max(0.0, 1.0 + r[0, 0] - r[1, 1] - r[2, 2])) / 2, r[2, 1] - r[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1.0 - r[0, 0] + r[1, 1] - r[2, 2])) / 2, r[0, 2] - r[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1.0 - r[0, 0] - r[1, 1] + r[2, 2])) / 2, r[1, 0] - r[0, 1])
-    return [w, x, y, z]
-
-
-def _rotation(yaw: float, pitch: float = 0.0, roll: float = 0.0) -> np.ndarray:
-    cy, sy, cp, sp, cr, sr = (
-        math.cos(yaw),
-        math.sin(yaw),
-        math.cos(pitch),
-        math.sin(pitch),
-        math.cos(roll),
-        math.sin(roll),
-    )
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    return rz @ ry @ rx
-
-
 def _calibrations(rng: np.random.Generator) -> dict[str, dict[str, Any]]:
     """LIDAR_TOP (yaw -90 deg: lidar x right, y forward, like the real rig) and six cameras."""
     tilt = rng.uniform(-0.01, 0.01, 2)
-    lidar_r = _rotation(-math.pi / 2, tilt[0], tilt[1])
+    lidar_r = rotation(-math.pi / 2, tilt[0], tilt[1])
     result = {
         "LIDAR_TOP": {
             "translation": [0.943713, 0.0, 1.84023],
-            "rotation": _quaternion_from_matrix(lidar_r),
+            "rotation": quaternion_from_matrix(lidar_r),
             "camera_intrinsic": [],
         }
     }
@@ -115,7 +96,7 @@ def _calibrations(rng: np.random.Generator) -> dict[str, dict[str, Any]]:
         focal = 1266.4 if name != "CAM_BACK" else 809.2
         result[name] = {
             "translation": [1.5 * math.cos(yaw) + 0.2, 0.5 * math.sin(yaw), 1.55],
-            "rotation": _quaternion_from_matrix(_rotation(yaw) @ cam_base),
+            "rotation": quaternion_from_matrix(rotation(yaw) @ cam_base),
             "camera_intrinsic": [[focal, 0.0, 816.3], [0.0, focal, 491.5], [0.0, 0.0, 1.0]],
         }
     return result
@@ -142,14 +123,6 @@ def _route(net: RoadNetwork, rng: np.random.Generator, num_roads: int) -> np.nda
         options = [r for r in incident[node] if r != road_index] or [road_index]
         road_index = options[int(rng.integers(len(options)))]
     return np.concatenate(pieces)
-
-
-def _pose_along(route: np.ndarray, distance: float) -> tuple[np.ndarray, float]:
-    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))])
-    distance = min(distance, cum[-1] - 1.0)
-    x = np.interp([distance, distance + 1.0], cum, route[:, 0])
-    y = np.interp([distance, distance + 1.0], cum, route[:, 1])
-    return np.array([x[0], y[0]]), math.atan2(y[1] - y[0], x[1] - x[0])
 
 
 def _drivable(net: RoadNetwork) -> list[tuple[np.ndarray, list[np.ndarray]]]:
@@ -208,6 +181,8 @@ def write_nuscenes(
     placeholder_files: bool = True,
     invalid_polygons: bool = False,
     lane_connectors: bool = False,
+    lidar_sweeps: bool = True,
+    can_bus: bool = True,
 ) -> SyntheticNuScenes:
     """Write a synthetic nuScenes dataset under `root`.
 
@@ -218,6 +193,9 @@ def write_nuscenes(
     `lane_connectors` gives the lanes arcline paths along their centrelines and adds lane
     connectors with connectivity (the centerline class's input), drawn from a separate token
     stream: every other record, and so the three-class GT, stays the same.
+    `lidar_sweeps` adds the 20 Hz LIDAR_TOP sweeps between key frames (nuscenes_sweeps.py) and
+    `can_bus` the CAN bus expansion's pose messages (nuscenes_can_bus.py); both from their own
+    random streams, so the key frames, and the GT, are the same either way.
     """
     root = Path(root)
     tokens = TokenSource(np.random.default_rng([seed, 1]))
@@ -281,11 +259,12 @@ def write_nuscenes(
         )
 
     scene_names: dict[str, list[str]] = {location: [] for location in locations}
+    drives: list[Drive] = []
     for scene_index in range(num_scenes):
         # Pairs of scenes (one of each split) share a location, so every split sees each map.
         location = locations[(scene_index // 2) % len(locations)]
         map_index = locations.index(location)
-        _write_scene(
+        drive = _write_scene(
             tables,
             tokens,
             np.random.default_rng([seed, 3, scene_index]),
@@ -298,6 +277,9 @@ def write_nuscenes(
             sensor_tokens=sensor_tokens,
         )
         scene_names[location].append(names[scene_index])
+        drives.append(drive)
+    if lidar_sweeps:
+        write_lidar_sweeps(tables, drives, seed)
 
     for name, records in tables.items():
         (root / version / f"{name}.json").write_text(json.dumps(records, indent=0))
@@ -306,6 +288,9 @@ def write_nuscenes(
             path = root / record["filename"]
             path.parent.mkdir(parents=True, exist_ok=True)
             path.touch()
+    if can_bus:
+        for drive in drives:
+            write_can_bus(root / "can_bus", drive)
     return SyntheticNuScenes(
         root=root,
         version=version,
@@ -327,8 +312,9 @@ def _write_scene(
     scene_index: int,
     samples_per_scene: int,
     sensor_tokens: dict[str, str],
-) -> None:
-    """One log with one scene: calibrations, key-frame samples and their sample_data."""
+) -> Drive:
+    """One log with one scene: calibrations, key-frame samples and their sample_data; the
+    drive, for the sweeps and CAN bus written from it."""
     log_token, scene_token = tokens(), tokens()
     logfile = f"n015-2018-08-{1 + scene_index % 28:02d}-12-00-00+0800"
     tables["log"].append(
@@ -350,6 +336,7 @@ def _write_scene(
     speed = rng.uniform(4.0, 10.0)
     route = _route(net, rng, num_roads=max(4, samples_per_scene // 4 + 2))
     start_us = FIRST_TIMESTAMP_US + scene_index * 100_000_000
+    drive = Drive(scene_name, logfile, route, speed, start_us, calibrated["LIDAR_TOP"])
     sample_tokens = [tokens() for _ in range(samples_per_scene)]
     previous_data: dict[str, str] = {}
     data_records: dict[str, dict[str, Any]] = {}
@@ -366,14 +353,14 @@ def _write_scene(
         )
         for channel in ("LIDAR_TOP", *CAMERAS):
             stamp = timestamp + _CAMERA_DELAY_US.get(channel, 0)
-            xy, yaw = _pose_along(route, speed * (stamp - start_us) / 1e6)
+            xy, yaw = drive.pose(stamp)
             pitch, roll = rng.uniform(-0.015, 0.015, 2)
             pose_token, data_token = tokens(), tokens()
             tables["ego_pose"].append(
                 {
                     "token": pose_token,
                     "timestamp": stamp,
-                    "rotation": _quaternion_from_matrix(_rotation(yaw, pitch, roll)),
+                    "rotation": quaternion_from_matrix(rotation(yaw, pitch, roll)),
                     "translation": [float(xy[0]), float(xy[1]), 0.0],
                 }
             )
@@ -398,6 +385,8 @@ def _write_scene(
             previous_data[channel] = data_token
             data_records[data_token] = record
             tables["sample_data"].append(record)
+            if not is_camera:
+                drive.key_lidar_records.append(record)
     tables["scene"].append(
         {
             "token": scene_token,
@@ -409,3 +398,4 @@ def _write_scene(
             "description": f"synthetic drive in {location}",
         }
     )
+    return drive
