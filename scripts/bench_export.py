@@ -6,13 +6,18 @@ vertices per sample, replicated under new ids to reach --frames) with every expo
 times, on one core: the export (columnar read, vectorised poses, dict building, pickling) and
 a per-sample reference that decodes each MapSample and builds its dict with per-camera matrix
 algebra, the way a converter loop would. Both write the same annotation; the reference is
-checked to give the same pickle content on the first samples.
+checked to give the same pickle content on the first samples. The export reads a dataset
+root written for the caches: every image and lidar file (empty), and for nuScenes the tables
+its sweeps need (a key-frame LIDAR_TOP per sample, 9 sweeps between key frames, 20 Hz) and a
+CAN bus expansion (50 Hz pose messages); the reference builds the cameras and the annotation
+only.
 
     PYTHONPATH=. python scripts/bench_export.py [--frames 6019] [--repeats 3] [--quick]
 """
 
 from __future__ import annotations
 
+import json
 import os
 import pickle
 import tempfile
@@ -72,14 +77,106 @@ def _export_ready(samples: list[MapSample], dataset: str, frames: int) -> list[M
     return out
 
 
-def _write_cache(out: Path, dataset: str, frames: int) -> Path:
+def _write_cache(out: Path, dataset: str, frames: int) -> tuple[Path, list[MapSample]]:
     config = GTConfig(origin="lidar" if dataset == "nuscenes" else "ego")
     base = synthetic_samples(UNIQUE, config, seed=3, with_mask=False)
     options = {"version": "v1.0-trainval"} if dataset == "nuscenes" else {"frames": "sensor"}
+    samples = _export_ready(base, dataset, frames)
     with CacheWriter(out, config, dataset, "val", source_options=options) as writer:
-        for sample in _export_ready(base, dataset, frames):
+        for sample in samples:
             writer.add(sample)
-    return out
+    return out, samples
+
+
+def _nuscenes_tables(samples: list[MapSample]) -> dict[str, list[dict[str, Any]]]:
+    """The tables the export's sweeps read: one key-frame LIDAR_TOP per sample, 9 sweeps
+    between consecutive key frames of a scene (poses: the key frame's, shifted)."""
+    tables: dict[str, list[dict[str, Any]]] = {
+        "sensor": [{"token": "lidar", "channel": "LIDAR_TOP", "modality": "lidar"}],
+        "calibrated_sensor": [
+            {
+                "token": "lidar-cal",
+                "sensor_token": "lidar",
+                "translation": [0.0, 0.0, 0.0],
+                "rotation": [1.0, 0.0, 0.0, 0.0],
+                "camera_intrinsic": [],
+            }
+        ],
+        "scene": [],
+        "sample": [],
+        "sample_data": [],
+        "ego_pose": [],
+    }
+    previous: dict[str, Any] | None = None
+    for sample in samples:
+        if not tables["scene"] or tables["scene"][-1]["token"] != sample.scene_id:
+            name = f"scene-{len(tables['scene']):04d}"
+            tables["scene"].append({"token": sample.scene_id, "name": name})
+            previous = None
+        stamp = sample.timestamp_ns // 1000
+        tables["sample"].append(
+            {"token": sample.sample_id, "scene_token": sample.scene_id, "timestamp": stamp}
+        )
+        steps = range(9, -1, -1) if previous is not None else range(0, -1, -1)
+        for j in steps:  # the sweeps before this key frame, then the key frame (j = 0)
+            token = f"{sample.sample_id}-lidar-{j}"
+            tables["ego_pose"].append(
+                {"token": token, "timestamp": stamp - 50_000 * j,
+                 "translation": (sample.ego2global[:3, 3] - [0.4 * j, 0.0, 0.0]).tolist(),
+                 "rotation": _quaternion(sample.ego2global)}
+            )  # fmt: skip
+            record = {
+                "token": token, "sample_token": sample.sample_id, "ego_pose_token": token,
+                "calibrated_sensor_token": "lidar-cal", "timestamp": stamp - 50_000 * j,
+                "is_key_frame": j == 0, "filename": f"sweeps/LIDAR_TOP/{token}.bin",
+                "prev": previous["token"] if previous is not None else "", "next": "",
+            }  # fmt: skip
+            if j == 0:
+                record["filename"] = sample.lidar_path
+            if previous is not None:
+                previous["next"] = token
+            tables["sample_data"].append(record)
+            previous = record
+    return tables
+
+
+def _can_bus(samples: list[MapSample], scenes: list[dict[str, Any]]) -> dict[str, list[dict]]:
+    """Per scene name, 50 Hz pose messages over the scene's samples."""
+    names = {scene["token"]: scene["name"] for scene in scenes}
+    spans: dict[str, list[int]] = {}
+    for sample in samples:
+        spans.setdefault(names[sample.scene_id], []).append(sample.timestamp_ns // 1000)
+    return {
+        name: [
+            {
+                "accel": [0.1, 0.0, 0.0],
+                "orientation": [1.0, 0.0, 0.0, 0.0],
+                "pos": [0.01 * k, 0.0, 0.0],
+                "rotation_rate": [0.0, 0.0, 0.01],
+                "utime": utime,
+                "vel": [5.0, 0.0, 0.0],
+            }
+            for k, utime in enumerate(range(min(stamps) - 20_000, max(stamps) + 20_000, 20_000))
+        ]
+        for name, stamps in spans.items()
+    }
+
+
+def _write_root(root: Path, samples: list[MapSample], dataset: str) -> None:
+    """The dataset root the export checks and reads (empty sensor files, nuScenes tables)."""
+    paths = {s.lidar_path for s in samples} | {c.path for s in samples for c in s.cameras}
+    for path in sorted(p for p in paths if p is not None):
+        (root / path).parent.mkdir(parents=True, exist_ok=True)
+        (root / path).touch()
+    if dataset != "nuscenes":
+        return
+    tables = _nuscenes_tables(samples)
+    (root / "v1.0-trainval").mkdir(parents=True)
+    for name, records in tables.items():
+        (root / "v1.0-trainval" / f"{name}.json").write_text(json.dumps(records))
+    (root / "can_bus").mkdir()
+    for name, messages in _can_bus(samples, tables["scene"]).items():
+        (root / "can_bus" / f"{name}_pose.json").write_text(json.dumps(messages))
 
 
 def _quaternion(matrix: np.ndarray) -> list[float]:
@@ -160,9 +257,11 @@ def main(argv: list[str] | None = None) -> int:
     rows, notes = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for dataset in ("nuscenes", "av2"):
-            cache = _write_cache(Path(tmp) / dataset, dataset, args.frames)
+            cache, samples = _write_cache(Path(tmp) / dataset, dataset, args.frames)
+            root = str(Path(tmp) / f"{dataset}-root")
+            _write_root(Path(root), samples, dataset)
             out = Path(tmp) / f"{dataset}.pkl"
-            fast = medians(lambda: export_maptr(cache, "data", out), args.repeats)  # noqa: B023
+            fast = medians(lambda: export_maptr(cache, root, out), args.repeats)  # noqa: B023
             with open(out, "rb") as f:
                 ours = pickle.load(f)
             ref_out = Path(tmp) / f"{dataset}-ref.pkl"

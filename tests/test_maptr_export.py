@@ -59,6 +59,18 @@ NUSCENES_CAM = {
     "sensor2lidar_translation": (ARRAY, (3,)),
     "cam_intrinsic": (ARRAY, (3, 3)),
 }
+NUSCENES_SWEEP = {
+    "data_path": (str, None),
+    "type": (str, None),
+    "sample_data_token": (str, None),
+    "sensor2ego_translation": (list, 3),
+    "sensor2ego_rotation": (list, 4),
+    "ego2global_translation": (list, 3),
+    "ego2global_rotation": (list, 4),
+    "timestamp": (int, None),
+    "sensor2lidar_rotation": (ARRAY, (3, 3)),
+    "sensor2lidar_translation": (ARRAY, (3,)),
+}
 NUSCENES_CAMERAS = [
     "CAM_FRONT",
     "CAM_FRONT_RIGHT",
@@ -136,7 +148,13 @@ def test_nuscenes_keys_and_types(exported: dict[str, Any]) -> None:
         for name, cam in info["cams"].items():
             _check_types(cam, NUSCENES_CAM, f"{info['token']}.{name}")
             assert cam["type"] == name
-        assert info["sweeps"] == [] and not info["can_bus"].any()
+        for k, sweep in enumerate(info["sweeps"]):
+            _check_types(sweep, NUSCENES_SWEEP, f"{info['token']}.sweeps[{k}]")
+            assert sweep["type"] == "lidar"
+        # 9 sweeps between key frames (20 Hz), so 10 (the baseline's cap) from the third one.
+        assert len(info["sweeps"]) == min(10, 10 * info["frame_idx"])
+        # The CAN bus expansion's pose: x, y, then the forward speed at [13] (4-10 m/s).
+        assert info["can_bus"][:2].all() and 3.9 < info["can_bus"][13] < 10.1
         assert list(info["annotation"]) == CLASSES
 
 
@@ -215,6 +233,66 @@ def test_nuscenes_values_follow_the_baseline_converter(exported: dict[str, Any])
             )
             np.testing.assert_allclose(cam["sensor2lidar_rotation"], rotation, atol=1e-9)
             np.testing.assert_allclose(cam["sensor2lidar_translation"], translation, atol=1e-6)
+
+
+def _baseline_can_bus(nusc, bus, sample: dict) -> np.ndarray:
+    """`_get_can_bus_info`, transcribed: the walk stops at the first message after the sample;
+    pos and orientation from the last one before, the other values from where it stopped."""
+    name = nusc.get("scene", sample["scene_token"])["name"]
+    try:
+        messages = bus.get_messages(name, "pose")
+    except Exception:
+        return np.zeros(18)
+    last = messages[0]
+    for message in messages:
+        if message["utime"] > sample["timestamp"]:
+            break
+        last = message
+    last.pop("utime")
+    values = [*last.pop("pos"), *last.pop("orientation")]
+    for key in last:
+        values.extend(message[key])
+    return np.array([*values, 0.0, 0.0])
+
+
+def test_nuscenes_can_bus_and_sweeps_follow_the_baseline_converter(
+    exported: dict[str, Any],
+) -> None:
+    from nuscenes.can_bus.can_bus_api import NuScenesCanBus
+    from nuscenes.nuscenes import NuScenes
+
+    root = exported["base"] / "nuscenes"
+    nusc = NuScenes(version="v1.0-mini", dataroot=str(root), verbose=False)
+    bus = NuScenesCanBus(dataroot=str(root))
+    for info in exported["nus"]["infos"]:
+        sample = nusc.get("sample", info["token"])
+        assert np.array_equal(info["can_bus"], _baseline_can_bus(nusc, bus, sample))
+        lidar = nusc.get("sample_data", sample["data"]["LIDAR_TOP"])
+        cs = nusc.get("calibrated_sensor", lidar["calibrated_sensor_token"])
+        pose = nusc.get("ego_pose", lidar["ego_pose_token"])
+        l2e_r_mat = Quaternion(cs["rotation"]).rotation_matrix
+        e2g_r_mat = Quaternion(pose["rotation"]).rotation_matrix
+        expected, record = [], lidar
+        while len(expected) < 10 and record["prev"]:
+            expected.append(record["prev"])
+            record = nusc.get("sample_data", record["prev"])
+        assert [s["sample_data_token"] for s in info["sweeps"]] == expected
+        for sweep in info["sweeps"]:
+            sd = nusc.get("sample_data", sweep["sample_data_token"])
+            sweep_cs = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
+            sweep_pose = nusc.get("ego_pose", sd["ego_pose_token"])
+            assert sweep["data_path"] == str(nusc.get_sample_data_path(sd["token"]))
+            assert sweep["timestamp"] == sd["timestamp"]
+            assert sweep["sensor2ego_translation"] == sweep_cs["translation"]
+            assert sweep["sensor2ego_rotation"] == sweep_cs["rotation"]
+            assert sweep["ego2global_translation"] == sweep_pose["translation"]
+            assert sweep["ego2global_rotation"] == sweep_pose["rotation"]
+            rotation, translation = _baseline_sensor2lidar(
+                sd, sweep_cs, sweep_pose, cs["translation"], l2e_r_mat, pose["translation"],
+                e2g_r_mat,
+            )  # fmt: skip
+            np.testing.assert_allclose(sweep["sensor2lidar_rotation"], rotation, atol=1e-9)
+            np.testing.assert_allclose(sweep["sensor2lidar_translation"], translation, atol=1e-6)
 
 
 def test_av2_values_follow_the_baseline_converter(exported: dict[str, Any]) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 from dataclasses import replace
 from pathlib import Path
 
@@ -68,10 +69,19 @@ def test_nuscenes_cache_in_the_ego_frame_exits_2(
     assert "--origin lidar" in capsys.readouterr().err
 
 
-def test_unwritable_output_exits_1(tmp_path: Path) -> None:
+def test_a_failed_write_exits_1_leaving_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     cache = write_av2_cache(tmp_path)
-    out = tmp_path / "missing-folder" / "out.pkl"
-    assert export_main(["--cache", str(cache), "--root", "r", "--out", str(out)]) == 1
+
+    def full_disk(obj: object, file: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr("mapdata.compat.maptr_export.dump_portable", full_disk)
+    out = tmp_path / "out.pkl"
+    argv = ["--cache", str(cache), "--root", str(tmp_path / "av2"), "--out", str(out)]
+    assert export_main(argv) == 1
+    assert not out.exists() and not list(tmp_path.glob(".out.pkl.tmp-*"))
 
 
 def test_centerline_instances_go_under_their_class_name(tmp_path: Path) -> None:

@@ -7,6 +7,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from mapdata.cache import CacheWriter
 from mapdata.compat.maptr_export import export_maptr
@@ -44,6 +45,18 @@ def _write(out: Path, samples: list[MapSample]) -> Path:
         for sample in samples:
             writer.add(sample)
     return out
+
+
+@pytest.fixture(autouse=True)
+def _dataset_root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A dataset root `root` (relative, in the working directory) holding the samples' files,
+    as the export checks."""
+    monkeypatch.chdir(tmp_path)
+    for sample in _av2_samples():
+        assert sample.lidar_path is not None
+        for path in (sample.lidar_path, *(c.path for c in sample.cameras)):
+            (tmp_path / "root" / path).parent.mkdir(parents=True, exist_ok=True)
+            (tmp_path / "root" / path).touch()
 
 
 def test_same_pickle_whatever_the_row_order(tmp_path: Path) -> None:

@@ -7,7 +7,9 @@ ped_crossing, boundary, and centerline when the cache has it) a list of float64 
 in MapTR's axes, as those converters write them (nuScenes [K, 2] (x right, y forward) in the
 LIDAR_TOP frame; AV2 [K, 3] (x forward, y left, z up) in the ego frame), our instance order
 within a class. The cache's GT frame must be the baseline's (nuScenes `--origin lidar`, AV2
-`--origin ego`) and its ROI centred. docs/maptr.md lists every key and the deliberate gaps.
+`--origin ego`) and its ROI centred; the dataset root must hold the cache's files (nuScenes:
+also its tables, for `sweeps`; `can_bus` from the CAN bus expansion). docs/maptr.md lists every
+key and the deliberate differences.
 """
 
 from __future__ import annotations
@@ -27,8 +29,16 @@ import numpy as np
 from mapdata.cache import MapCache
 from mapdata.compat.maptr import maptr_layout
 from mapdata.compat.maptr_export_av2 import AV2_CAMERAS, av2_samples
+from mapdata.compat.maptr_export_can_bus import CAN_BUS_FOLDER, CanBus, can_bus_vectors
 from mapdata.compat.maptr_export_nuscenes import NUSCENES_CAMERAS, nuscenes_infos
 from mapdata.compat.maptr_export_pickle import dump_portable
+from mapdata.compat.maptr_export_root import check_root_dir, check_root_files
+from mapdata.compat.maptr_export_sweeps import (
+    key_lidar_tokens,
+    lidar_sweeps,
+    read_tables,
+    scene_names,
+)
 from mapdata.compat.maptr_export_table import ExportTable, read_export_table
 from mapdata.errors import InputError
 
@@ -47,6 +57,7 @@ class ExportSummary:
     num_instances: int
     classes: tuple[str, ...]
     seconds: float
+    warnings: tuple[str, ...] = ()
 
 
 def maptr_annotations(
@@ -95,12 +106,28 @@ def _dataset_kind(cache: MapCache) -> str:
     return dataset
 
 
+def _can_bus_warning(bus: CanBus, folder: Path, num_samples: int) -> tuple[str, ...]:
+    if not bus.absent:
+        return ()
+    if not folder.is_dir():
+        where = f"no CAN bus expansion at {folder}"
+    else:
+        shown = ", ".join(bus.absent_scenes[:5]) + (", ..." if len(bus.absent_scenes) > 5 else "")
+        where = f"no CAN bus pose data in {folder} for {len(bus.absent_scenes)} scene(s) ({shown})"
+    return (f"can_bus is 18 zeros for {bus.absent} of {num_samples} samples: {where}",)
+
+
 def build_maptr_infos(
-    cache: MapCache, root: str, *, progress: bool = False
-) -> tuple[dict[str, Any], ExportTable]:
-    """The pickle's object for the cache's split (paths joined under `root` as given), and
-    the table it was built from."""
+    cache: MapCache, root: str, *, can_bus: str | Path | None = None, progress: bool = False
+) -> tuple[dict[str, Any], ExportTable, tuple[str, ...]]:
+    """The pickle's object for the cache's split (paths joined under `root` as given), the
+    table it was built from, and the warnings to show. `root` is checked once the cache is
+    read, before the pickle is built (a directory holding the cache's files; for nuScenes also
+    the tables of its version, which give the sweeps);
+    nuScenes' `can_bus` comes from the expansion folder `can_bus` (default ROOT/can_bus)."""
     dataset = _dataset_kind(cache)
+    if dataset != "nuscenes" and can_bus is not None:
+        raise InputError(can_bus, None, f"--can-bus is for nuScenes caches; this one is {dataset}")
     if dataset == "nuscenes":
         options = cache.manifest.get("source_options") or {}
         if "version" not in options:
@@ -110,15 +137,33 @@ def build_maptr_infos(
                 "the manifest records no nuScenes version (source_options.version), which "
                 "the pickle's metadata needs; rebuild the cache with this mapdata",
             )
+        folder = Path(can_bus) if can_bus is not None else Path(root) / CAN_BUS_FOLDER
+        if can_bus is not None and not folder.is_dir():
+            raise InputError(folder, None, "--can-bus is not a directory (the CAN bus expansion)")
         table = read_export_table(cache, NUSCENES_CAMERAS, nuscenes=True)
+        check_root_dir(root)
+        tables = read_tables(root, str(options["version"]))
+        key_lidar = key_lidar_tokens(tables, table)  # the cache's samples are the tables'
+        check_root_files(root, table)
+        sweeps = lidar_sweeps(tables, table, key_lidar, root)
+        stamps = (table.timestamps_ns // 1000).tolist()
+        bus = can_bus_vectors(folder, scene_names(tables, table), stamps, table.sample_ids)
         annotations = maptr_annotations(table, cache.config.classes, dataset)
-        return (
-            nuscenes_infos(table, annotations, root, str(options["version"]), progress=progress),
+        infos = nuscenes_infos(
             table,
+            annotations,
+            root,
+            str(options["version"]),
+            can_bus=bus.vectors,
+            sweeps=sweeps,
+            progress=progress,
         )
+        return infos, table, _can_bus_warning(bus, folder, len(table))
     table = read_export_table(cache, AV2_CAMERAS, nuscenes=False)
+    check_root_dir(root)
+    check_root_files(root, table)
     annotations = maptr_annotations(table, cache.config.classes, dataset)
-    return av2_samples(table, annotations, root, progress=progress), table
+    return av2_samples(table, annotations, root, progress=progress), table, ()
 
 
 @contextlib.contextmanager
@@ -135,7 +180,12 @@ def _without_gc() -> Iterator[None]:
 
 
 def export_maptr(
-    cache_dir: str | Path, root: str, out: str | Path, *, progress: bool = False
+    cache_dir: str | Path,
+    root: str,
+    out: str | Path,
+    *,
+    can_bus: str | Path | None = None,
+    progress: bool = False,
 ) -> ExportSummary:
     """Write the info pickle of `cache_dir` to `out` (atomically: a temporary file renamed)."""
     started = time.perf_counter()
@@ -143,7 +193,7 @@ def export_maptr(
     out = Path(out)
     temporary = out.with_name(f".{out.name}.tmp-{os.getpid()}")
     with _without_gc():
-        infos, table = build_maptr_infos(cache, root, progress=progress)
+        infos, table, warnings = build_maptr_infos(cache, root, can_bus=can_bus, progress=progress)
         try:
             with open(temporary, "wb") as f:
                 dump_portable(infos, f)
@@ -159,4 +209,5 @@ def export_maptr(
         num_instances=len(table.instance_class),
         classes=tuple(manifest["config"]["classes"]),
         seconds=time.perf_counter() - started,
+        warnings=warnings,
     )

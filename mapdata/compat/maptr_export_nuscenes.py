@@ -4,10 +4,9 @@ hustvl/MapTR maptrv2 `tools/maptrv2/custom_nusc_map_converter.py` writes
 `{"infos": [...], "metadata": {"version": ...}}`, one dict per sample, read by
 `CustomNuScenesOfflineLocalMapDataset.get_data_info`. Translations and rotations are lists
 (w, x, y, z quaternions) as in the devkit's tables; `sensor2lidar_*` and `cam_intrinsic` are
-numpy arrays; paths are `os.path.join(root, filename)` as the devkit builds them. Two fields
-differ by design (docs/maptr.md): `sweeps` is empty (the cache keeps no lidar sweeps; camera
-configs never read them) and `can_bus` is 18 zeros, as the baseline fills it for scenes without
-CAN bus data (its dataset then writes the pose into it).
+numpy arrays; paths are `os.path.join(root, filename)` as the devkit builds them. `can_bus`
+(maptr_export_can_bus.py) and `sweeps` (maptr_export_sweeps.py) come from the dataset, not
+the cache.
 """
 
 from __future__ import annotations
@@ -30,7 +29,6 @@ NUSCENES_CAMERAS = (
     "CAM_BACK_LEFT",
     "CAM_BACK_RIGHT",
 )
-CAN_BUS_SIZE = 18
 
 
 def _frame_indices(scene_ids: list[str]) -> list[int]:
@@ -49,10 +47,12 @@ def nuscenes_infos(
     root: str,
     version: str,
     *,
+    can_bus: np.ndarray,
+    sweeps: list[list[dict[str, Any]]],
     progress: bool = False,
 ) -> dict[str, Any]:
-    """The pickle's object: every sample of `table` (in `table.order`) with its annotation
-    (`annotations[row]`)."""
+    """The pickle's object: every sample of `table` (in `table.order`) with its annotation,
+    can_bus [18] and sweeps (`annotations[row]`, `can_bus[row]`, `sweeps[row]`)."""
     tokens, lidar2ego, locations = table.camera_tokens, table.lidar2ego, table.locations
     prev_ids, next_ids = table.prev_ids, table.next_ids
     if tokens is None or lidar2ego is None or locations is None:
@@ -102,9 +102,9 @@ def nuscenes_infos(
                 "token": table.sample_ids[b],
                 "prev": prev_ids[b],
                 "next": next_ids[b],
-                "can_bus": np.zeros(CAN_BUS_SIZE),
+                "can_bus": can_bus[b],
                 "frame_idx": frame_idx[position],
-                "sweeps": [],
+                "sweeps": sweeps[b],
                 "cams": cams,
                 "map_location": locations[b],
                 "scene_token": table.scene_ids[b],
