@@ -51,7 +51,7 @@ def load_logs(root: Path, hz: float) -> list[Log]:
     for log_dir in sorted(p for p in root.iterdir() if (p / "map").is_dir()):
         poses = read_poses(log_dir)
         frames, _ = pose_frames(log_dir.name, poses, hz)
-        logs.append((load_log_map(log_dir), [poses.matrices[f.pose_index] for f in frames]))
+        logs.append((load_log_map(log_dir), [f.city_from_ego for f in frames]))
     return logs
 
 

@@ -19,7 +19,10 @@ from tests.reference.hashing import cache_data_hash
 # Pinned from main at 8aaee6f (before the layout refactor of issue 13).
 AV2_FIXTURE_HASH = "24c90cc2bfabe5249c65c2d6efa8358b55da97dc584bdc2ba050b59370f63db8"
 NUSCENES_SYNTHETIC_HASH = "a1b8e86babc9e9bea230bb1be47e8276135571862c34d04dd310a76bfaaa3ecd"
-AV2_SYNTHETIC_HASH = "f6d5de69f723784708fac75b3e0b9c2c84f05841855bc78ec27d44350ab6083b"
+# Re-pinned by issue 21 (item 5): the synthetic logs gained a pose row at every lidar and camera
+# timestamp and the converter takes it, instead of the nearest stream row up to 2.5 ms away:
+# the 12 samples' poses move by <= 1 cm, so all 60 instances (<= 1 cm) and the 84 camera poses.
+AV2_SYNTHETIC_HASH = "96ffdd1ed5260fd13c9efab05de9e107cb861c740cabee34dbf88ec57ebf3f38"
 # Pinned from main at 584ab39 (before the batched centerline chaining of issue 15).
 NUSCENES_CENTERLINE_HASH = "c0dbdb2650385b1b1a535b8b771096472caf131993f6dff8f32463f05f5d600d"
 

@@ -305,17 +305,15 @@ def test_av2_values_follow_the_baseline_converter(exported: dict[str, Any]) -> N
     expected_tokens = []
     for log_id in sorted(loader.get_log_ids()):
         poses = read_city_SE3_ego(split / log_id)
-        pose_stamps = np.array(sorted(poses))
         for ts in loader._sdb.per_log_lidar_timestamps_index[log_id].tolist():
             token = f"{log_id}_{ts}"
             expected_tokens.append(token)
             sample = by_token[token]
             assert (sample["log_id"], sample["timestamp"]) == (log_id, str(ts))
             assert sample["lidar_path"] == str(loader.get_closest_lidar_fpath(log_id, ts))
-            # The baseline reads the poses at the sweep's and each image's timestamp
-            # (`get_city_SE3_ego`); the synthetic pose stream has none exactly there, so the
-            # nearest pose (the converter's rule; the same pose where one is exact) stands in.
-            city_se3_ego = poses[int(pose_stamps[np.argmin(np.abs(pose_stamps - ts))])]
+            # The baseline reads the poses at the sweep's and each image's exact timestamp
+            # (`get_city_SE3_ego`), as the synthetic logs have them (like real ones).
+            city_se3_ego = poses[ts]
             assert np.array_equal(sample["e2g_translation"], city_se3_ego.translation)
             assert np.array_equal(sample["e2g_rotation"], city_se3_ego.rotation)
             for name, cam in sample["cams"].items():
@@ -324,9 +322,9 @@ def test_av2_values_follow_the_baseline_converter(exported: dict[str, Any]) -> N
                 pinhole = loader.get_log_pinhole_camera(log_id, name)
                 np.testing.assert_allclose(cam["intrinsics"], pinhole.intrinsics.K)
                 np.testing.assert_allclose(cam["extrinsics"], pinhole.extrinsics, atol=1e-12)
-                nearest = pose_stamps[np.argmin(np.abs(pose_stamps - int(path.stem)))]
-                assert np.array_equal(cam["e2g_rotation"], poses[int(nearest)].rotation)
-                assert np.array_equal(cam["e2g_translation"], poses[int(nearest)].translation)
+                image_pose = poses[int(path.stem)]
+                assert np.array_equal(cam["e2g_rotation"], image_pose.rotation)
+                assert np.array_equal(cam["e2g_translation"], image_pose.translation)
     assert [s["token"] for s in exported["av2"]["samples"]] == expected_tokens
 
 

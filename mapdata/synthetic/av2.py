@@ -3,7 +3,8 @@
 One log is a straight multi-lane road through an intersection with a side road: lane segments
 with shared boundaries, neighbours, predecessors/successors and `is_intersection`; pedestrian
 crossings (two of them overlapping and parallel, so they merge into one); overlapping drivable
-areas; an ego driving along it (`city_SE3_egovehicle.feather`, ~200 Hz); calibration feathers;
+areas; an ego driving along it (`city_SE3_egovehicle.feather`, ~200 Hz, plus a row at every
+lidar and camera timestamp, as real logs have); calibration feathers;
 placeholder lidar sweeps (10 Hz) and ring-camera images (20 Hz) named by realistic nanosecond
 timestamps. Everything follows from the seed. Images can be left out on request, to exercise
 the converter's discards.
@@ -230,14 +231,20 @@ def _write_feather(path: Path, columns: dict[str, np.ndarray | list]) -> None:
     feather.write_feather(pa.table(columns), path)
 
 
-def _write_poses(
-    road: _Road, spec: SyntheticAv2Log, log_dir: Path, rng: np.random.Generator
-) -> None:
+def _pose_stamps(spec: SyntheticAv2Log, rng: np.random.Generator) -> np.ndarray:
+    """The ~200 Hz pose stream's own timestamps (jittered)."""
     duration = spec.num_sweeps * LIDAR_PERIOD_NS
     start = FIRST_TIMESTAMP_NS - 40_000_000
     stamps = np.arange(start, FIRST_TIMESTAMP_NS + duration + 40_000_000, POSE_PERIOD_NS)
-    stamps = stamps + rng.integers(0, 400_000, len(stamps))
+    return stamps + rng.integers(0, 400_000, len(stamps))
+
+
+def _write_poses(road: _Road, spec: SyntheticAv2Log, log_dir: Path, stamps: np.ndarray) -> None:
+    """Pose rows at `stamps` (the stream's and every sensor timestamp, as real logs have them),
+    all on one trajectory; none inside `spec.pose_gap_s`."""
+    stamps = np.unique(stamps)
     if spec.pose_gap_s is not None:
+        start = FIRST_TIMESTAMP_NS - 40_000_000
         gap0, gap1 = (int(start + g * 1e9) for g in spec.pose_gap_s)
         stamps = stamps[(stamps < gap0) | (stamps >= gap1)]
     elapsed = (stamps - FIRST_TIMESTAMP_NS) / 1e9
@@ -300,7 +307,8 @@ def _placeholder_jpeg() -> bytes:
     return encoded.tobytes()
 
 
-def _write_sensors(spec: SyntheticAv2Log, log_dir: Path, rng: np.random.Generator) -> None:
+def _write_sensors(spec: SyntheticAv2Log, log_dir: Path, rng: np.random.Generator) -> np.ndarray:
+    """Placeholder sweeps and images; returns every timestamp written (lidar and cameras)."""
     sweeps = FIRST_TIMESTAMP_NS + LIDAR_PERIOD_NS * np.arange(spec.num_sweeps)
     sweeps = sweeps + rng.integers(0, 200_000, spec.num_sweeps)
     jpeg = _placeholder_jpeg()
@@ -309,6 +317,7 @@ def _write_sensors(spec: SyntheticAv2Log, log_dir: Path, rng: np.random.Generato
     empty = {c: np.zeros(0, np.float32) for c in ("x", "y", "z", "intensity")}
     for stamp in sweeps.tolist():
         _write_feather(lidar_dir / f"{stamp}.feather", empty)
+    written = [sweeps]
     for k, camera in enumerate(RING_CAMERAS):
         offset = 3_000_000 + 4_000_000 * k  # each camera fires at its own phase
         count = 2 * spec.num_sweeps
@@ -322,6 +331,8 @@ def _write_sensors(spec: SyntheticAv2Log, log_dir: Path, rng: np.random.Generato
         folder.mkdir(parents=True, exist_ok=True)
         for stamp in stamps[~drop].tolist():
             (folder / f"{stamp}.jpg").write_bytes(jpeg)
+        written.append(stamps[~drop])
+    return np.concatenate(written)
 
 
 def write_av2_log(split_dir: Path, spec: SyntheticAv2Log) -> Path:
@@ -336,11 +347,12 @@ def write_av2_log(split_dir: Path, spec: SyntheticAv2Log) -> Path:
     archive.write_text(json.dumps(map_archive(road, spec.junctions)))
     sim2 = {"R": [1.0, 0.0, 0.0, 1.0], "t": [-float(road.origin[0]), -float(road.origin[1])]}
     (map_dir / f"{spec.log_id}___img_Sim2_city.json").write_text(json.dumps({**sim2, "s": 3.3333}))
-    _write_poses(road, spec, log_dir, rng)
+    stamps = _pose_stamps(spec, rng)
     if spec.with_calibration:
         _write_calibration(log_dir)
     if spec.with_sensors:
-        _write_sensors(spec, log_dir, rng)
+        stamps = np.concatenate([stamps, _write_sensors(spec, log_dir, rng)])
+    _write_poses(road, spec, log_dir, stamps)
     return log_dir
 
 

@@ -17,6 +17,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Self
 
+import numpy as np
+
 from mapdata.converters.av2.frames import (
     FRAME_MODES,
     ego_from_lidar,
@@ -147,7 +149,7 @@ class Av2Converter(DatasetConverter):
             for i, sample_id in enumerate(ids)
         }
         todo = [spec for spec in specs if f"{log_dir.name}/{spec.timestamp_ns}" not in skip_ids]
-        city_from_ego = poses.matrices[[spec.pose_index for spec in todo]]
+        city_from_ego = np.array([spec.city_from_ego for spec in todo]).reshape(-1, 4, 4)
         frame_ids = [f"{log_dir.name}/{spec.timestamp_ns}" for spec in todo]
         # All frames in one batch.
         instances = log_instances(index, city_from_ego, self.config, frame_ids)

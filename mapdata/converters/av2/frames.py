@@ -4,10 +4,17 @@ Two modes. `sensor`: one frame per lidar sweep (`sensors/lidar/<ts>.feather`) wh
 cameras all have an image within `CAMERA_TOLERANCE_NS` (else a counted discard). `poses`: one
 frame per 1/hz tick of the pose timeline, at the nearest pose, for logs shipped without sensor
 files. Either way a frame with no pose within `POSE_TOLERANCE_NS` is a counted `pose_gap` discard.
+
+The ego pose of a sweep and of each image is the pose row at its exact timestamp, as real logs
+have one at every lidar and camera timestamp (and the baseline's `get_city_SE3_ego` requires).
+Where a log lacks it, the pose is interpolated between the two rows around it (translation
+linearly, rotation by slerp; the nearest row at either end of the stream), and a warning per log
+counts those sweeps and images: never silently.
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,6 +22,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.feather as feather
 from av2.geometry.geometry import quat_to_mat
+from scipy.spatial.transform import Rotation, Slerp
 
 from mapdata.errors import InputError
 from mapdata.types import CameraRecord, Discard, DiscardReason
@@ -38,6 +46,7 @@ FRAME_MODES = ("sensor", "poses")
 # A quaternion shorter than this has no rotation to normalize to.
 MIN_QUATERNION_NORM = 1e-9
 
+LOGGER = logging.getLogger(__name__)
 _POSE_COLUMNS = ("timestamp_ns", "qw", "qx", "qy", "qz", "tx_m", "ty_m", "tz_m")
 
 
@@ -59,11 +68,12 @@ class Calibration:
 
 @dataclass(frozen=True)
 class FrameSpec:
-    """One frame to convert: its sample time, the pose row, its camera records, and its lidar
-    sweep's file relative to the dataset root (None in `poses` mode)."""
+    """One frame to convert: its sample time, the ego pose then (city_from_ego [4, 4]), its
+    camera records, and its lidar sweep's file relative to the dataset root (None in `poses`
+    mode)."""
 
     timestamp_ns: int
-    pose_index: int
+    city_from_ego: np.ndarray
     cameras: list[CameraRecord]
     lidar_path: str | None = None
 
@@ -186,6 +196,29 @@ def nearest(sorted_ns: np.ndarray, query_ns: np.ndarray) -> tuple[np.ndarray, np
     return index, np.abs(sorted_ns[index] - query_ns)
 
 
+def poses_at(poses: Poses, query_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """city_from_ego [N, 4, 4] at each query time: the row at that exact timestamp where there
+    is one, else interpolated between the rows around it (the nearest row before the first or
+    after the last); and which queries had no exact row (bool [N])."""
+    stamps = poses.timestamps_ns
+    index, gap = nearest(stamps, query_ns)
+    matrices = poses.matrices[index].copy()
+    inexact = gap != 0
+    right = np.searchsorted(stamps, query_ns)
+    between = inexact & (right > 0) & (right < len(stamps))
+    if between.any():
+        lo, hi = right[between] - 1, right[between]
+        alpha = (query_ns[between] - stamps[lo]) / (stamps[hi] - stamps[lo])
+        t0, t1 = poses.matrices[lo, :3, 3], poses.matrices[hi, :3, 3]
+        matrices[between, :3, 3] = t0 + alpha[:, None] * (t1 - t0)
+        rotations = []
+        for a, b, w in zip(lo.tolist(), hi.tolist(), alpha.tolist(), strict=True):
+            pair = Rotation.from_matrix(poses.matrices[[a, b], :3, :3])
+            rotations.append(Slerp([0.0, 1.0], pair)(w).as_matrix())
+        matrices[between, :3, :3] = np.array(rotations)
+    return matrices, inexact
+
+
 def pose_frames(log_id: str, poses: Poses, hz: float) -> tuple[list[FrameSpec], list[Discard]]:
     """One frame per 1/hz tick from the first pose to the last, at the nearest pose."""
     period = round(1e9 / hz)
@@ -200,7 +233,7 @@ def pose_frames(log_id: str, poses: Poses, hz: float) -> tuple[list[FrameSpec], 
             discards.append(Discard(f"{log_id}/{tick}", DiscardReason.POSE_GAP))
             continue
         used.add(i)
-        frames.append(FrameSpec(int(poses.timestamps_ns[i]), i, []))
+        frames.append(FrameSpec(int(poses.timestamps_ns[i]), poses.matrices[i].copy(), []))
     return frames, discards
 
 
@@ -219,7 +252,7 @@ def sensor_frames(
     missing += [c for c in RING_CAMERAS if c not in calibration.ego_from_sensor]
     if missing:
         raise InputError(log_dir / "calibration", log_id, f"no calibration for {missing}")
-    pose_index, pose_gap = nearest(poses.timestamps_ns, sweeps)
+    _, pose_gap = nearest(poses.timestamps_ns, sweeps)
     camera_hits = []
     for camera in RING_CAMERAS:
         folder = log_dir / "sensors" / "cameras" / camera
@@ -228,12 +261,13 @@ def sensor_frames(
             camera_hits.append((camera, None, None, None))
             continue
         index, gap = nearest(stamps, sweeps)
-        # The ego pose at the image's own time: the nearest pose (exact where the pose stream
-        # has the image's timestamp, as the baseline's `get_city_SE3_ego` requires).
-        image_pose, _ = nearest(poses.timestamps_ns, stamps[index])
-        camera_hits.append((camera, stamps[index], gap <= CAMERA_TOLERANCE_NS, image_pose))
+        image_pose, image_inexact = poses_at(poses, stamps[index])  # at the image's own time
+        hits = gap <= CAMERA_TOLERANCE_NS
+        camera_hits.append((camera, stamps[index], hits, (image_pose, image_inexact)))
+    sweep_pose, sweep_inexact = poses_at(poses, sweeps)
     frames: list[FrameSpec] = []
     discards: list[Discard] = []
+    inexact_sweeps = inexact_images = 0
     for k, sweep in enumerate(sweeps.tolist()):
         sample_id = f"{log_id}/{sweep}"
         if pose_gap[k] > POSE_TOLERANCE_NS:
@@ -242,8 +276,10 @@ def sensor_frames(
         if any(ok is None or not ok[k] for _, _, ok, _ in camera_hits):
             discards.append(Discard(sample_id, DiscardReason.MISSING_CAMERA))
             continue
+        inexact_sweeps += int(sweep_inexact[k])
         records = []
-        for camera, stamps, _, image_pose in camera_hits:
+        for camera, stamps, _, (image_pose, image_inexact) in camera_hits:
+            inexact_images += int(image_inexact[k])
             stamp = int(stamps[k])
             intrinsics, width, height = calibration.cameras[camera]
             path = log_dir / "sensors" / "cameras" / camera / f"{stamp}.jpg"
@@ -256,9 +292,19 @@ def sensor_frames(
                     height=height,
                     intrinsics=intrinsics.copy(),
                     cam2ego=calibration.ego_from_sensor[camera].copy(),
-                    ego2global=poses.matrices[image_pose[k]].copy(),
+                    ego2global=image_pose[k].copy(),
                 )
             )
         lidar_path = (lidar_dir / f"{sweep}.feather").relative_to(dataset_root).as_posix()
-        frames.append(FrameSpec(sweep, int(pose_index[k]), records, lidar_path))
+        frames.append(FrameSpec(sweep, sweep_pose[k].copy(), records, lidar_path))
+    if inexact_sweeps or inexact_images:
+        LOGGER.warning(
+            "log %s: no pose row at the timestamp of %d of %d sweeps and %d of %d images: "
+            "their ego poses are interpolated between the pose rows around them",
+            log_id,
+            inexact_sweeps,
+            len(frames),
+            inexact_images,
+            len(frames) * len(RING_CAMERAS),
+        )
     return frames, discards
