@@ -59,6 +59,18 @@ NUSCENES_CAM = {
     "sensor2lidar_translation": (ARRAY, (3,)),
     "cam_intrinsic": (ARRAY, (3, 3)),
 }
+NUSCENES_SWEEP = {
+    "data_path": (str, None),
+    "type": (str, None),
+    "sample_data_token": (str, None),
+    "sensor2ego_translation": (list, 3),
+    "sensor2ego_rotation": (list, 4),
+    "ego2global_translation": (list, 3),
+    "ego2global_rotation": (list, 4),
+    "timestamp": (int, None),
+    "sensor2lidar_rotation": (ARRAY, (3, 3)),
+    "sensor2lidar_translation": (ARRAY, (3,)),
+}
 NUSCENES_CAMERAS = [
     "CAM_FRONT",
     "CAM_FRONT_RIGHT",
@@ -136,7 +148,13 @@ def test_nuscenes_keys_and_types(exported: dict[str, Any]) -> None:
         for name, cam in info["cams"].items():
             _check_types(cam, NUSCENES_CAM, f"{info['token']}.{name}")
             assert cam["type"] == name
-        assert info["sweeps"] == [] and not info["can_bus"].any()
+        for k, sweep in enumerate(info["sweeps"]):
+            _check_types(sweep, NUSCENES_SWEEP, f"{info['token']}.sweeps[{k}]")
+            assert sweep["type"] == "lidar"
+        # 9 sweeps between key frames (20 Hz), so 10 (the baseline's cap) from the third one.
+        assert len(info["sweeps"]) == min(10, 10 * info["frame_idx"])
+        # The CAN bus expansion's pose: x, y, then the forward speed at [13] (4-10 m/s).
+        assert info["can_bus"][:2].all() and 3.9 < info["can_bus"][13] < 10.1
         assert list(info["annotation"]) == CLASSES
 
 
@@ -217,6 +235,66 @@ def test_nuscenes_values_follow_the_baseline_converter(exported: dict[str, Any])
             np.testing.assert_allclose(cam["sensor2lidar_translation"], translation, atol=1e-6)
 
 
+def _baseline_can_bus(nusc, bus, sample: dict) -> np.ndarray:
+    """`_get_can_bus_info`, transcribed: the walk stops at the first message after the sample;
+    pos and orientation from the last one before, the other values from where it stopped."""
+    name = nusc.get("scene", sample["scene_token"])["name"]
+    try:
+        messages = bus.get_messages(name, "pose")
+    except Exception:
+        return np.zeros(18)
+    last = messages[0]
+    for message in messages:
+        if message["utime"] > sample["timestamp"]:
+            break
+        last = message
+    last.pop("utime")
+    values = [*last.pop("pos"), *last.pop("orientation")]
+    for key in last:
+        values.extend(message[key])
+    return np.array([*values, 0.0, 0.0])
+
+
+def test_nuscenes_can_bus_and_sweeps_follow_the_baseline_converter(
+    exported: dict[str, Any],
+) -> None:
+    from nuscenes.can_bus.can_bus_api import NuScenesCanBus
+    from nuscenes.nuscenes import NuScenes
+
+    root = exported["base"] / "nuscenes"
+    nusc = NuScenes(version="v1.0-mini", dataroot=str(root), verbose=False)
+    bus = NuScenesCanBus(dataroot=str(root))
+    for info in exported["nus"]["infos"]:
+        sample = nusc.get("sample", info["token"])
+        assert np.array_equal(info["can_bus"], _baseline_can_bus(nusc, bus, sample))
+        lidar = nusc.get("sample_data", sample["data"]["LIDAR_TOP"])
+        cs = nusc.get("calibrated_sensor", lidar["calibrated_sensor_token"])
+        pose = nusc.get("ego_pose", lidar["ego_pose_token"])
+        l2e_r_mat = Quaternion(cs["rotation"]).rotation_matrix
+        e2g_r_mat = Quaternion(pose["rotation"]).rotation_matrix
+        expected, record = [], lidar
+        while len(expected) < 10 and record["prev"]:
+            expected.append(record["prev"])
+            record = nusc.get("sample_data", record["prev"])
+        assert [s["sample_data_token"] for s in info["sweeps"]] == expected
+        for sweep in info["sweeps"]:
+            sd = nusc.get("sample_data", sweep["sample_data_token"])
+            sweep_cs = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
+            sweep_pose = nusc.get("ego_pose", sd["ego_pose_token"])
+            assert sweep["data_path"] == str(nusc.get_sample_data_path(sd["token"]))
+            assert sweep["timestamp"] == sd["timestamp"]
+            assert sweep["sensor2ego_translation"] == sweep_cs["translation"]
+            assert sweep["sensor2ego_rotation"] == sweep_cs["rotation"]
+            assert sweep["ego2global_translation"] == sweep_pose["translation"]
+            assert sweep["ego2global_rotation"] == sweep_pose["rotation"]
+            rotation, translation = _baseline_sensor2lidar(
+                sd, sweep_cs, sweep_pose, cs["translation"], l2e_r_mat, pose["translation"],
+                e2g_r_mat,
+            )  # fmt: skip
+            np.testing.assert_allclose(sweep["sensor2lidar_rotation"], rotation, atol=1e-9)
+            np.testing.assert_allclose(sweep["sensor2lidar_translation"], translation, atol=1e-6)
+
+
 def test_av2_values_follow_the_baseline_converter(exported: dict[str, Any]) -> None:
     from av2.datasets.sensor.av2_sensor_dataloader import AV2SensorDataLoader
     from av2.utils.io import read_city_SE3_ego
@@ -227,17 +305,15 @@ def test_av2_values_follow_the_baseline_converter(exported: dict[str, Any]) -> N
     expected_tokens = []
     for log_id in sorted(loader.get_log_ids()):
         poses = read_city_SE3_ego(split / log_id)
-        pose_stamps = np.array(sorted(poses))
         for ts in loader._sdb.per_log_lidar_timestamps_index[log_id].tolist():
             token = f"{log_id}_{ts}"
             expected_tokens.append(token)
             sample = by_token[token]
             assert (sample["log_id"], sample["timestamp"]) == (log_id, str(ts))
             assert sample["lidar_path"] == str(loader.get_closest_lidar_fpath(log_id, ts))
-            # The baseline reads the poses at the sweep's and each image's timestamp
-            # (`get_city_SE3_ego`); the synthetic pose stream has none exactly there, so the
-            # nearest pose (the converter's rule; the same pose where one is exact) stands in.
-            city_se3_ego = poses[int(pose_stamps[np.argmin(np.abs(pose_stamps - ts))])]
+            # The baseline reads the poses at the sweep's and each image's exact timestamp
+            # (`get_city_SE3_ego`), as the synthetic logs have them (like real ones).
+            city_se3_ego = poses[ts]
             assert np.array_equal(sample["e2g_translation"], city_se3_ego.translation)
             assert np.array_equal(sample["e2g_rotation"], city_se3_ego.rotation)
             for name, cam in sample["cams"].items():
@@ -246,9 +322,9 @@ def test_av2_values_follow_the_baseline_converter(exported: dict[str, Any]) -> N
                 pinhole = loader.get_log_pinhole_camera(log_id, name)
                 np.testing.assert_allclose(cam["intrinsics"], pinhole.intrinsics.K)
                 np.testing.assert_allclose(cam["extrinsics"], pinhole.extrinsics, atol=1e-12)
-                nearest = pose_stamps[np.argmin(np.abs(pose_stamps - int(path.stem)))]
-                assert np.array_equal(cam["e2g_rotation"], poses[int(nearest)].rotation)
-                assert np.array_equal(cam["e2g_translation"], poses[int(nearest)].translation)
+                image_pose = poses[int(path.stem)]
+                assert np.array_equal(cam["e2g_rotation"], image_pose.rotation)
+                assert np.array_equal(cam["e2g_translation"], image_pose.translation)
     assert [s["token"] for s in exported["av2"]["samples"]] == expected_tokens
 
 

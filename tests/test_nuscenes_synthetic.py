@@ -159,14 +159,18 @@ def test_city_scale_map() -> None:
     assert 2500 < extent[0] < 4500 and 2500 < extent[1] < 4500  # metres, like the real cities
 
 
-# The default writer's output before lane connectors existed (seed 5, 2 scenes of 3 samples).
-# Pinned by file bytes until d03c954 (where CI passed with it); re-pinned from d03c954's
-# writer with PNGs hashed by their pixels, the same content on every CPU.
+# The default writer's output before lane connectors existed (seed 5, 2 scenes of 3 samples),
+# before the lidar sweeps and the CAN bus expansion (switched off here: they leave every other
+# byte as it was, tests/test_nuscenes_synthetic_motion.py). Pinned by file bytes until d03c954
+# (where CI passed with it); re-pinned from d03c954's writer with PNGs hashed by their pixels,
+# the same content on every CPU.
 DEFAULT_DIGEST = "f57b4d72b14962ade4e74d034ae17455ba25c04d9341ddda087a5b72d874e2e9"
 
 
 def test_default_output_is_unchanged_by_the_lane_connector_option(tmp_path: Path) -> None:
-    write_nuscenes(tmp_path, num_scenes=2, samples_per_scene=3, seed=5)
+    write_nuscenes(
+        tmp_path, num_scenes=2, samples_per_scene=3, seed=5, lidar_sweeps=False, can_bus=False
+    )
     assert _digest(tmp_path) == DEFAULT_DIGEST
 
 
