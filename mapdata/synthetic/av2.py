@@ -23,6 +23,8 @@ import pyarrow.feather as feather
 from scipy.spatial.transform import Rotation
 
 from mapdata.converters.av2.frames import RING_CAMERAS
+from mapdata.synthetic import av2_images
+from mapdata.synthetic.camera_render import ImageSettings, scaled_camera
 
 _STEREO = ("stereo_front_left", "stereo_front_right")
 # Yaw of each ring camera's optical axis relative to the ego's x axis, degrees.
@@ -65,6 +67,9 @@ class SyntheticAv2Log:
     # Lane changes through the intersection: segments with several successors and predecessors,
     # so centerline chaining has to enumerate paths (off: the archive is as before, byte for byte)
     junctions: bool = False
+    # Ring-camera JPEGs rendered from the map (`av2_images`) at this scale of the native size,
+    # the intrinsics written to match; None: tiny grey placeholders, native intrinsics
+    images: ImageSettings | None = None
 
 
 def _rotation_wxyz(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
@@ -258,7 +263,7 @@ def _write_poses(
     )  # fmt: skip
 
 
-def _write_calibration(log_dir: Path) -> None:
+def _write_calibration(log_dir: Path, image_scale: float = 1.0) -> None:
     names = [*RING_CAMERAS, *_STEREO, "up_lidar", "down_lidar"]
     yaw = np.radians([_CAMERA_YAW_DEG.get(n, 0.0) for n in names])
     # Cameras look along their z axis (x right, y down): ego_R_cam = Rz(yaw) @ optical.
@@ -278,17 +283,25 @@ def _write_calibration(log_dir: Path) -> None:
         },
     )  # fmt: skip
     cams = [*RING_CAMERAS, *_STEREO]
-    portrait = [c == "ring_front_center" for c in cams]
+    portrait = np.array([c == "ring_front_center" for c in cams])
+    width, height = np.where(portrait, 1550, 2048), np.where(portrait, 2048, 1550)
+    native = [
+        np.array([[1686.0, 0.0, 775.0 if p else 1024.0], [0.0, 1686.0, 1024.0 if p else 775.0],
+                  [0.0, 0.0, 1.0]])
+        for p in portrait
+    ]  # fmt: skip
+    sizes = zip(native, width, height, strict=True)
+    scaled = [scaled_camera(k, w, h, image_scale) for k, w, h in sizes]
+    k = np.array([s[0] for s in scaled])
     _write_feather(
         log_dir / "calibration" / "intrinsics.feather",
         {
             "sensor_name": cams,
-            "fx_px": np.full(len(cams), 1686.0), "fy_px": np.full(len(cams), 1686.0),
-            "cx_px": np.where(portrait, 775.0, 1024.0), "cy_px": np.where(portrait, 1024.0, 775.0),
+            "fx_px": k[:, 0, 0], "fy_px": k[:, 1, 1], "cx_px": k[:, 0, 2], "cy_px": k[:, 1, 2],
             "k1": np.full(len(cams), -0.25), "k2": np.full(len(cams), -0.05),
             "k3": np.full(len(cams), 0.02),
-            "height_px": np.where(portrait, 2048, 1550).astype(np.int64),
-            "width_px": np.where(portrait, 1550, 2048).astype(np.int64),
+            "height_px": np.array([s[2] for s in scaled], np.int64),
+            "width_px": np.array([s[1] for s in scaled], np.int64),
         },
     )  # fmt: skip
 
@@ -333,14 +346,17 @@ def write_av2_log(split_dir: Path, spec: SyntheticAv2Log) -> Path:
     map_dir.mkdir(parents=True, exist_ok=True)
     name = f"log_map_archive_{spec.log_id}____{spec.city}_city_{spec.seed % 90000}.json"
     archive = map_dir / name
-    archive.write_text(json.dumps(map_archive(road, spec.junctions)))
+    document = map_archive(road, spec.junctions)
+    archive.write_text(json.dumps(document))
     sim2 = {"R": [1.0, 0.0, 0.0, 1.0], "t": [-float(road.origin[0]), -float(road.origin[1])]}
     (map_dir / f"{spec.log_id}___img_Sim2_city.json").write_text(json.dumps({**sim2, "s": 3.3333}))
     _write_poses(road, spec, log_dir, rng)
     if spec.with_calibration:
-        _write_calibration(log_dir)
+        _write_calibration(log_dir, spec.images.scale if spec.images else 1.0)
     if spec.with_sensors:
         _write_sensors(spec, log_dir, rng)
+        if spec.images is not None:
+            av2_images.write_camera_images(log_dir, document, spec.images, spec.seed)
     return log_dir
 
 

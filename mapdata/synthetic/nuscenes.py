@@ -21,6 +21,8 @@ import numpy as np
 import shapely
 
 from mapdata.converters.nuscenes.tables import CAMERAS, TABLES
+from mapdata.synthetic import nuscenes_images
+from mapdata.synthetic.camera_render import ImageSettings
 from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
 from mapdata.synthetic.nuscenes_roads import LANE_WIDTH, RoadNetwork, generate_network
 
@@ -208,6 +210,7 @@ def write_nuscenes(
     placeholder_files: bool = True,
     invalid_polygons: bool = False,
     lane_connectors: bool = False,
+    images: ImageSettings | None = None,
 ) -> SyntheticNuScenes:
     """Write a synthetic nuScenes dataset under `root`.
 
@@ -218,6 +221,9 @@ def write_nuscenes(
     `lane_connectors` gives the lanes arcline paths along their centrelines and adds lane
     connectors with connectivity (the centerline class's input), drawn from a separate token
     stream: every other record, and so the three-class GT, stays the same.
+    `images` renders every camera file as a JPEG of the road network (`nuscenes_images`) at
+    `images.scale` times 1600 x 900, the intrinsics and sizes written to match; None leaves
+    them empty placeholders (with `placeholder_files`), the calibrations native.
     """
     root = Path(root)
     tokens = TokenSource(np.random.default_rng([seed, 1]))
@@ -254,11 +260,14 @@ def write_nuscenes(
         )
 
     networks: dict[str, RoadNetwork] = {}
+    worlds = {}
     map_records: dict[str, dict[str, int]] = {}
     for index, location in enumerate(locations):
         net = generate_network(np.random.default_rng([seed, 2, index]), grid)
         networks[location] = net
         drivable = _drivable(net)
+        if images is not None:
+            worlds[location] = nuscenes_images.road_world(net, drivable)
         extra = _invalid_polygons(net) if invalid_polygons else None
         connector_tokens = TokenSource(np.random.default_rng([seed, 4, index]))
         document = build_map_json(
@@ -299,11 +308,16 @@ def write_nuscenes(
         )
         scene_names[location].append(names[scene_index])
 
+    if images is not None:
+        nuscenes_images.scale_camera_records(tables, images.scale)
+        nuscenes_images.write_camera_images(root, tables, worlds, images, seed)
     for name, records in tables.items():
         (root / version / f"{name}.json").write_text(json.dumps(records, indent=0))
     if placeholder_files:
         for record in tables["sample_data"]:
             path = root / record["filename"]
+            if images is not None and record["fileformat"] == "jpg":
+                continue
             path.parent.mkdir(parents=True, exist_ok=True)
             path.touch()
     return SyntheticNuScenes(
