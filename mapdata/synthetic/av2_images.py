@@ -34,6 +34,8 @@ from mapdata.synthetic.world_paint import (
 
 # Seed stream of the rendering, apart from the writer's own generator.
 _RENDER_STREAM = 5
+# The demo's images: 410 x 310 (portrait 310 x 410), 0.2 of the native size (docs/av2.md).
+DEFAULT_IMAGES = ImageSettings(scale=0.2)
 # The dashes of each line of a mark type, by the type's name without its colour.
 _MARK_STYLES = {
     "SOLID": (False,),

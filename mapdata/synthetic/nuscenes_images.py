@@ -34,6 +34,8 @@ from mapdata.synthetic.world_paint import (
 
 # Seed stream of the rendering, apart from the writer's token and scene streams.
 _RENDER_STREAM = 5
+# The demo's images: 640 x 360 (0.4 of 1600 x 900), about 30 KB each (docs/nuscenes.md).
+DEFAULT_IMAGES = ImageSettings(scale=0.4)
 
 
 def road_world(net: RoadNetwork, drivable: list[tuple[np.ndarray, list[np.ndarray]]]) -> RoadWorld:
