@@ -1,7 +1,8 @@
 """`mapdata demo`: the whole pipeline on built-in synthetic data, in a few minutes on a laptop.
 
 Writes a synthetic nuScenes dataset (official layout, loaded by the real devkit) and a
-synthetic Argoverse 2 split (sensor layout, read with the real av2 package), converts both
+synthetic Argoverse 2 split (sensor layout, read with the real av2 package), both with camera
+images rendered from their maps (`mapdata.synthetic.camera_render`), converts both
 with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`) with the demo's
 overrides (`DEMO_TRAIN_OPTIONS`), evaluates its predictions with `evaluate_map`, renders pictures
 with `mapdata show`, and prints where everything is. Each step is the same function call as its
@@ -17,8 +18,11 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import cv2
+
 from mapdata.cli import evaluate_map, prepare_av2, prepare_nuscenes, show, train_mapgr
 from mapdata.mapgr.presets import PRESETS
+from mapdata.synthetic import av2_images, nuscenes_images
 from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_split
 from mapdata.synthetic.nuscenes import write_nuscenes
 
@@ -44,6 +48,12 @@ def _step(title: str, command: Callable[[list[str]], int], argv: list[str]) -> N
         raise SystemExit(code)
 
 
+def _image_size(folder: Path) -> str:
+    """ "W x H" of the first image in `folder` (what the writer rendered)."""
+    height, width = cv2.imread(str(min(folder.glob("*.jpg")))).shape[:2]
+    return f"{width} x {height}"
+
+
 def _write_datasets(out: Path, seed: int) -> tuple[Path, Path]:
     print("== writing synthetic datasets", flush=True)
     nuscenes = write_nuscenes(
@@ -52,15 +62,29 @@ def _write_datasets(out: Path, seed: int) -> tuple[Path, Path]:
         seed=seed,
         num_scenes=8,
         samples_per_scene=20,
+        images=nuscenes_images.DEFAULT_IMAGES,
     )
     scenes = sum(len(names) for names in nuscenes.scene_names.values())
-    print(f"nuScenes: {nuscenes.num_samples} samples in {scenes} scenes at {nuscenes.root}")
+    print(
+        f"nuScenes: {nuscenes.num_samples} samples in {scenes} scenes at {nuscenes.root}, "
+        f"six rendered cameras each ({_image_size(nuscenes.root / 'samples' / 'CAM_FRONT')})"
+    )
     logs = [
-        SyntheticAv2Log(f"demo-log-{i:02d}", seed=seed + i, city=city, num_sweeps=30)
+        SyntheticAv2Log(
+            f"demo-log-{i:02d}",
+            seed=seed + i,
+            city=city,
+            num_sweeps=30,
+            images=av2_images.DEFAULT_IMAGES,
+        )
         for i, city in enumerate(["PIT", "MIA"])
     ]
     av2_split = write_av2_split(out / "data" / "av2", "val", logs)
-    print(f"Argoverse 2: {len(logs)} sensor logs at {av2_split}")
+    side = av2_split / logs[0].log_id / "sensors" / "cameras" / "ring_side_left"
+    print(
+        f"Argoverse 2: {len(logs)} sensor logs at {av2_split}, seven rendered ring cameras "
+        f"at 20 Hz ({_image_size(side)})"
+    )
     return nuscenes.root, av2_split.parent
 
 

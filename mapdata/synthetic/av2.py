@@ -4,9 +4,9 @@ One log is a straight multi-lane road through an intersection with a side road: 
 with shared boundaries, neighbours, predecessors/successors and `is_intersection`; pedestrian
 crossings (two of them overlapping and parallel, so they merge into one); overlapping drivable
 areas; an ego driving along it (`city_SE3_egovehicle.feather`, ~200 Hz); calibration feathers;
-placeholder lidar sweeps (10 Hz) and ring-camera images (20 Hz) named by realistic nanosecond
-timestamps. Everything follows from the seed. Images can be left out on request, to exercise
-the converter's discards.
+placeholder lidar sweeps (10 Hz) and ring-camera images (20 Hz; rendered from the map with
+`images`) named by realistic nanosecond timestamps. Everything follows from the seed. Images
+can be left out on request, to exercise the converter's discards.
 """
 
 from __future__ import annotations

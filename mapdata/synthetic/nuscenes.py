@@ -2,10 +2,11 @@
 
 Writes `VERSION/*.json` (all 13 tables), `maps/expansion/<location>.json` (map version 1.3),
 `maps/<token>.png` (drivable-area prior at 10 px/m, or a 1 x 1 placeholder), and empty
-placeholder sensor files. Scenes drive along the synthetic roads at 2 Hz with LIDAR_TOP and six
-cameras. Scene names are taken from the official splits of `nuscenes.utils.splits`, alternating
-between the two splits of the version (mini_train/mini_val, train/val; test for test), so the
-official splits select them. Same arguments, same bytes.
+placeholder sensor files (with `images`, camera JPEGs rendered from the map). Scenes drive
+along the synthetic roads at 2 Hz with LIDAR_TOP and six cameras. Scene names are taken from
+the official splits of `nuscenes.utils.splits`, alternating between the two splits of the
+version (mini_train/mini_val, train/val; test for test), so the official splits select them.
+Same arguments, same bytes.
 """
 
 from __future__ import annotations
