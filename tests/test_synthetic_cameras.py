@@ -16,7 +16,13 @@ from mapdata.synthetic import av2_images, nuscenes_images
 from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_log
 from mapdata.synthetic.camera_render import ImageSettings, scaled_camera
 from mapdata.synthetic.nuscenes import IMAGE_HEIGHT, IMAGE_WIDTH, write_nuscenes
-from mapdata.synthetic.world_paint import KERB_WIDTH, SIDEWALK_WIDTH, zebra_stripes
+from mapdata.synthetic.world_paint import (
+    DOUBLE_LINE_GAP,
+    KERB_WIDTH,
+    LINE_WIDTH,
+    SIDEWALK_WIDTH,
+    zebra_stripes,
+)
 
 NUS_IMAGES = ImageSettings(scale=0.25)
 AV2_IMAGES = ImageSettings(scale=0.2)
@@ -184,7 +190,8 @@ def _nuscenes_targets(nusc_map) -> dict[str, np.ndarray]:
     yellow, asphalt = [], []
     for record in nusc_map.road_divider:
         line = nusc_map.extract_line(record["line_token"])
-        for offset, target in ((0.135, yellow), (-0.135, yellow), (1.75, asphalt)):
+        yellow_offset = (DOUBLE_LINE_GAP + LINE_WIDTH) / 2  # the centres of the double line
+        for offset, target in ((yellow_offset, yellow), (-yellow_offset, yellow), (1.75, asphalt)):
             curve = shapely.offset_curve(line, offset)
             steps = np.arange(1.0, curve.length - 1.0, 0.7)
             target.append(shapely.get_coordinates(shapely.line_interpolate_point(curve, steps)))

@@ -27,7 +27,7 @@ YELLOW_PAINT = (42, 172, 214)
 KERB_WIDTH = 0.25  # m of light concrete at the edge of the drivable area
 SIDEWALK_WIDTH = 2.5  # m of sidewalk beyond the kerb, then grass
 LINE_WIDTH = 0.15  # m, lane markings
-DOUBLE_LINE_GAP = 0.12  # m between the two lines of a double marking
+DOUBLE_LINE_GAP = 0.18  # m between the two lines of a double marking
 DASH_LENGTH, DASH_GAP = 3.0, 6.0  # m
 STRIPE_WIDTH, STRIPE_GAP = 0.5, 0.5  # m, zebra crossing bars
 
