@@ -398,3 +398,34 @@ def test_rendering_leaves_the_gt_unchanged(nus_root: Path, tmp_path: Path) -> No
         hashes.append((cache_data_hash(out, gt_columns), cache_data_hash(out, ("cameras",))))
     assert hashes[0][0] == hashes[1][0]
     assert hashes[0][1] != hashes[1][1]  # the camera records carry the rendered size
+
+
+def test_the_demo_writes_rendered_cameras(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The demo's writers get the default image settings (run here on fewer frames)."""
+    from dataclasses import replace
+
+    from mapdata import demo
+    from mapdata.synthetic.av2 import write_av2_split
+
+    seen = {}
+
+    def small_nuscenes(root, **kwargs):
+        seen["nuscenes"] = kwargs["images"]
+        return write_nuscenes(root, **{**kwargs, "num_scenes": 2, "samples_per_scene": 1})
+
+    def small_av2(root, split, logs):
+        seen["av2"] = [log.images for log in logs]
+        return write_av2_split(root, split, [replace(log, num_sweeps=1) for log in logs])
+
+    monkeypatch.setattr(demo, "write_nuscenes", small_nuscenes)
+    monkeypatch.setattr(demo, "write_av2_split", small_av2)
+    demo._write_datasets(tmp_path, seed=0)
+    assert seen == {
+        "nuscenes": nuscenes_images.DEFAULT_IMAGES,
+        "av2": [av2_images.DEFAULT_IMAGES] * 2,
+    }
+    out = capsys.readouterr().out
+    assert "six rendered cameras each (640 x 360)" in out
+    assert "seven rendered ring cameras at 20 Hz (410 x 310)" in out
