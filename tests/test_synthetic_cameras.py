@@ -11,6 +11,8 @@ import cv2
 import numpy as np
 import pytest
 import shapely
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from mapdata.synthetic import av2_images, nuscenes_images
 from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_log
@@ -429,3 +431,66 @@ def test_the_demo_writes_rendered_cameras(
     out = capsys.readouterr().out
     assert "six rendered cameras each (640 x 360)" in out
     assert "seven rendered ring cameras at 20 Hz (410 x 310)" in out
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    tilt=st.tuples(st.floats(-0.05, 0.05), st.floats(-0.05, 0.05)),
+    yaw=st.floats(-np.pi, np.pi),
+    pitch=st.floats(-0.4, 0.2),
+    height=st.floats(0.5, 3.0),
+    focal=st.floats(100.0, 2000.0),
+    principal=st.tuples(st.floats(50.0, 1000.0), st.floats(50.0, 1000.0)),
+    target=st.tuples(st.floats(2.0, 60.0), st.floats(-20.0, 20.0)),
+)
+def test_ground_homography_inverts_the_projection_of_ground_points(
+    tilt, yaw, pitch, height, focal, principal, target
+) -> None:
+    """A point on the plane, projected by the pinhole, maps back to its (x, y)."""
+    from scipy.spatial.transform import Rotation
+
+    from mapdata.synthetic.camera_render import GroundPlane, ground_homography
+
+    normal = np.array([tilt[0], tilt[1], 1.0]) / np.linalg.norm([tilt[0], tilt[1], 1.0])
+    plane = GroundPlane(normal=normal, offset=3.0)
+    optical = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    cam2world = np.eye(4)
+    cam2world[:3, :3] = Rotation.from_euler("ZY", [yaw, pitch]).as_matrix() @ optical
+    ground_below = np.array([10.0, -5.0, 0.0])
+    ground_below[2] = (plane.offset - normal[:2] @ ground_below[:2]) / normal[2]
+    cam2world[:3, 3] = ground_below + height * normal
+    # A ground point `target` ahead / left of the camera (in its heading), on the plane.
+    heading = np.array([np.cos(yaw), np.sin(yaw)])
+    xy = ground_below[:2] + target[0] * heading + target[1] * np.array([-heading[1], heading[0]])
+    point = np.array([*xy, (plane.offset - normal[:2] @ xy) / normal[2]])
+    intrinsics = np.array([[focal, 0, principal[0]], [0, focal, principal[1]], [0, 0, 1]])
+    in_camera = cam2world[:3, :3].T @ (point - cam2world[:3, 3])
+    assume(in_camera[2] > 0.1)
+    pixel = intrinsics @ (in_camera / in_camera[2])
+    back = ground_homography(cam2world, intrinsics, plane) @ pixel
+    np.testing.assert_allclose(back[:2] / back[2], xy, atol=1e-6 * max(1.0, np.abs(xy).max()))
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    depth=st.floats(1.5, 6.0),
+    extra=st.floats(1.0, 15.0),
+    angle=st.floats(-np.pi, np.pi),
+    skew=st.floats(-0.3, 0.3),
+)
+def test_zebra_bars_lie_in_the_crossing_side_by_side_along_its_long_side(
+    depth, extra, angle, skew
+) -> None:
+    """Bars inside the crossing, not overlapping, one per metre of its long side."""
+    width = depth + extra
+    c, s = np.cos(angle), np.sin(angle)
+    along, across = np.array([c, s]), np.array([-s, c])
+    corners = [(0, 0), (depth, skew), (depth, width + skew), (0, width)]
+    crossing = np.array([a * along + b * across for a, b in corners]) + 100.0
+    polygon = shapely.Polygon(crossing)
+    bars = [shapely.Polygon(b) for b in zebra_stripes(crossing, shapely.buffer(polygon, 1.0))]
+    assert abs(len(bars) - width) <= 1.5
+    assert all(polygon.buffer(1e-6).contains(b) for b in bars)
+    assert shapely.union_all(bars).area == pytest.approx(sum(b.area for b in bars), rel=1e-6)
+    one_bar = 0.5 * (depth + abs(skew))
+    assert abs(sum(b.area for b in bars) - polygon.area / 2) <= one_bar

@@ -78,6 +78,19 @@ def encode_jpeg(image: np.ndarray, quality: int) -> bytes:
     return encoded.tobytes()
 
 
+def ground_homography(
+    cam2world: np.ndarray, intrinsics: np.ndarray, plane: GroundPlane
+) -> np.ndarray:
+    """The 3 x 3 map pixel (u, v, 1) -> homogeneous world (x, y, 1) of where the pixel's ray
+    meets `plane` (for rays that meet it in front of the camera)."""
+    rotation, centre = cam2world[:3, :3], cam2world[:3, 3]
+    n = np.asarray(plane.normal, float)
+    k = plane.offset - n @ centre
+    # The hit is centre + k / (n . d) * d for the ray d: linear in d once scaled by n . d.
+    hit = np.stack([centre[0] * n + k * np.eye(3)[0], centre[1] * n + k * np.eye(3)[1], n])
+    return hit @ rotation @ np.linalg.inv(intrinsics)
+
+
 def _white_balance(temperature: float) -> np.ndarray:
     """BGR gains of a colour temperature shift in [-1, 1] (cool ... warm)."""
     return np.array([1.0 - 0.05 * temperature, 1.0, 1.0 + 0.05 * temperature], np.float32)
@@ -88,6 +101,7 @@ class CameraRenderer:
 
     def __init__(self, painter: GroundPainter, plane: GroundPlane, seed: int) -> None:
         self._painter = painter
+        self._plane = plane
         self._normal = np.asarray(plane.normal, float)
         self._offset = float(plane.offset)
         self._seed = seed
@@ -101,14 +115,6 @@ class CameraRenderer:
             shape = (height + _NOISE_MARGIN, width + _NOISE_MARGIN, 3)
             self._noise[key] = sigma * rng.standard_normal(shape, np.float32)
         return self._noise[key]
-
-    def _ground_homography(self, cam2world: np.ndarray, intrinsics: np.ndarray) -> np.ndarray:
-        """Pixel (u, v, 1) -> homogeneous world (x, y, 1) of the ray's hit on the ground."""
-        rotation, centre = cam2world[:3, :3], cam2world[:3, 3]
-        n = self._normal
-        k = self._offset - n @ centre
-        hit = np.stack([centre[0] * n + k * np.eye(3)[0], centre[1] * n + k * np.eye(3)[1], n])
-        return hit @ rotation @ np.linalg.inv(intrinsics)
 
     def render(
         self,
@@ -124,7 +130,7 @@ class CameraRenderer:
         intrinsics = np.asarray(intrinsics, float)
         cam2world = np.asarray(cam2world, float)
         patch = self._painter.patch_around(cam2world[:2, 3])
-        to_world = self._ground_homography(cam2world, intrinsics)
+        to_world = ground_homography(cam2world, intrinsics, self._plane)
         ground = cv2.warpPerspective(
             patch.image,
             patch.world_to_pixel @ to_world,

@@ -115,7 +115,7 @@ def zebra_stripes(crossing: np.ndarray, road: shapely.Geometry) -> list[np.ndarr
     along = long / length
     centre = rectangle.mean(axis=0)
     period = STRIPE_WIDTH + STRIPE_GAP
-    count = int(length // period)
+    count = int(np.floor(length / period + 1e-6))
     offsets = (np.arange(count) - (count - 1) / 2) * period
     corners = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
     bars = (
