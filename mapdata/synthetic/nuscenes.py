@@ -2,12 +2,13 @@
 
 Writes `VERSION/*.json` (all 13 tables), `maps/expansion/<location>.json` (map version 1.3),
 `maps/<token>.png` (drivable-area prior at 10 px/m, or a 1 x 1 placeholder), and empty
-placeholder sensor files. Scenes drive along the synthetic roads with 2 Hz key frames
-(LIDAR_TOP and six cameras), the 20 Hz LIDAR_TOP sweeps between them (`nuscenes_sweeps.py`) and
-the CAN bus expansion's 50 Hz pose messages (`can_bus/`, `nuscenes_can_bus.py`). Scene names
-are taken from the official splits of `nuscenes.utils.splits`, alternating between the two
-splits of the version (mini_train/mini_val, train/val; test for test), so the official splits
-select them. Same arguments, same bytes.
+placeholder sensor files (with `images`, camera JPEGs rendered from the map). Scenes drive
+along the synthetic roads with 2 Hz key frames (LIDAR_TOP and six cameras), the 20 Hz
+LIDAR_TOP sweeps between them (`nuscenes_sweeps.py`) and the CAN bus expansion's 50 Hz pose
+messages (`can_bus/`, `nuscenes_can_bus.py`). Scene names are taken from the official splits
+of `nuscenes.utils.splits`, alternating between the two splits of the version
+(mini_train/mini_val, train/val; test for test), so the official splits select them. Same
+arguments, same bytes.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ import numpy as np
 import shapely
 
 from mapdata.converters.nuscenes.tables import CAMERAS, TABLES
+from mapdata.synthetic import nuscenes_images
+from mapdata.synthetic.camera_render import ImageSettings
 from mapdata.synthetic.nuscenes_can_bus import write_can_bus
 from mapdata.synthetic.nuscenes_drive import Drive, quaternion_from_matrix, rotation
 from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
@@ -183,6 +186,7 @@ def write_nuscenes(
     lane_connectors: bool = False,
     lidar_sweeps: bool = True,
     can_bus: bool = True,
+    images: ImageSettings | None = None,
 ) -> SyntheticNuScenes:
     """Write a synthetic nuScenes dataset under `root`.
 
@@ -196,6 +200,9 @@ def write_nuscenes(
     `lidar_sweeps` adds the 20 Hz LIDAR_TOP sweeps between key frames (nuscenes_sweeps.py) and
     `can_bus` the CAN bus expansion's pose messages (nuscenes_can_bus.py); both from their own
     random streams, so the key frames, and the GT, are the same either way.
+    `images` renders every camera file as a JPEG of the road network (`nuscenes_images`) at
+    `images.scale` times 1600 x 900, the intrinsics and sizes written to match; None leaves
+    them empty placeholders (with `placeholder_files`), the calibrations native.
     """
     root = Path(root)
     tokens = TokenSource(np.random.default_rng([seed, 1]))
@@ -232,11 +239,14 @@ def write_nuscenes(
         )
 
     networks: dict[str, RoadNetwork] = {}
+    worlds = {}
     map_records: dict[str, dict[str, int]] = {}
     for index, location in enumerate(locations):
         net = generate_network(np.random.default_rng([seed, 2, index]), grid)
         networks[location] = net
         drivable = _drivable(net)
+        if images is not None:
+            worlds[location] = nuscenes_images.road_world(net, drivable)
         extra = _invalid_polygons(net) if invalid_polygons else None
         connector_tokens = TokenSource(np.random.default_rng([seed, 4, index]))
         document = build_map_json(
@@ -281,11 +291,16 @@ def write_nuscenes(
     if lidar_sweeps:
         write_lidar_sweeps(tables, drives, seed)
 
+    if images is not None:
+        nuscenes_images.scale_camera_records(tables, images.scale)
+        nuscenes_images.write_camera_images(root, tables, worlds, images, seed)
     for name, records in tables.items():
         (root / version / f"{name}.json").write_text(json.dumps(records, indent=0))
     if placeholder_files:
         for record in tables["sample_data"]:
             path = root / record["filename"]
+            if images is not None and record["fileformat"] == "jpg":
+                continue
             path.parent.mkdir(parents=True, exist_ok=True)
             path.touch()
     if can_bus:
