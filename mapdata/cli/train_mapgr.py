@@ -2,13 +2,15 @@
 
 Example: train_mapgr --data cache/av2-train --val-data cache/av2-val --out runs/a --preset cpu-small
 Under torchrun (`torchrun --nproc-per-node 2 -m mapdata.cli.train_mapgr ...`) it runs DDP.
-Exit codes: 0 done, 1 training or validation failed (the last checkpoint is kept),
-2 bad arguments or bad input.
+Exit codes: 0 done (also a --resume of a complete run), 1 training or validation failed (the
+last checkpoint is kept), 2 bad arguments or bad input, 130 interrupted (Ctrl-C: the steps done
+are checkpointed; --resume continues).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from dataclasses import replace
 from typing import Any
@@ -19,10 +21,18 @@ from mapdata.mapgr.config import ModelConfig
 from mapdata.mapgr.data import PROTOCOL_INTERVALS
 from mapdata.mapgr.degrade import DegradeConfig
 from mapdata.mapgr.presets import PRESETS, Preset
-from mapdata.mapgr.train import TrainConfig, TrainingFailed, ValidationFailed, train
+from mapdata.mapgr.train import (
+    TrainConfig,
+    TrainingFailed,
+    TrainingInterrupted,
+    TrainResult,
+    ValidationFailed,
+    train,
+)
 from mapdata.types import ORDERINGS
 
 DEFAULT_PRESET = "paper"
+INTERRUPTED = 130  # the shell's exit status of a Ctrl-C
 # Options whose default comes from --preset: (flag's dest, where the preset keeps it).
 _SCHEDULE = ("steps", "batch_size", "lr", "warmup_steps")
 _MODEL = ("embed_dims", "num_queries", "num_layers", "global_layers", "grl_hidden")
@@ -202,16 +212,38 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except ValidationFailed as error:
         print(f"train_mapgr: {error}", file=sys.stderr)
-        return 1
-    summary = (
+        return 2 if error.bad_input else 1
+    except TrainingInterrupted as interrupt:
+        print(f"train_mapgr: {interrupt.line()}", file=sys.stderr)
+        return INTERRUPTED
+    except KeyboardInterrupt:  # before the first step, or a second Ctrl-C while stopping
+        print(
+            f"train_mapgr: interrupted; rerun the same command (with --resume if "
+            f"{args.out}/checkpoint.pt exists)",
+            file=sys.stderr,
+        )
+        return INTERRUPTED
+    print(_summary(result, config.steps, args.out))
+    return 0
+
+
+def _summary(result: TrainResult, steps: int, out: str) -> str:
+    """The closing line: what this call trained and the last validation."""
+    last = result.validation[-1] if result.validation else None
+    scores = f", mAP_1 {last['mAP_1']:.4f}, mAP_2 {last['mAP_2']:.4f}" if last else ""
+    if result.steps_run == 0:
+        done = ", ".join(f"step {step}" for step in result.validated)
+        then = f"; validated {done}, which it had missed" if done else "; nothing to do"
+        loss = f", loss {result.final_loss:.4f}" if math.isfinite(result.final_loss) else ""
+        return (
+            f"train_mapgr: the run in {out} is already complete ({result.steps} of {steps} "
+            f"steps done{loss}{scores}){then}"
+        )
+    return (
         f"train_mapgr: {result.steps} steps, loss {result.final_loss:.4f}, "
         f"{result.seconds_per_step * 1000:.1f} ms/step, {result.parameters} parameters"
+        f"{scores} -> {out}"
     )
-    if result.validation:
-        last = result.validation[-1]
-        summary += f", mAP_1 {last['mAP_1']:.4f}, mAP_2 {last['mAP_2']:.4f}"
-    print(f"{summary} -> {args.out}")
-    return 0
 
 
 def run() -> None:

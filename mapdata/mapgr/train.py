@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import statistics
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -52,7 +55,16 @@ from mapdata.mapgr.schedule import WarmupCosine
 from mapdata.mapgr.validate import evaluate_predictions, save_predictions
 from mapdata.types import ORDERINGS
 
-__all__ = ["CHECKPOINT_NAME", "METRICS_NAME", "TrainConfig", "TrainResult", "train"]
+__all__ = [
+    "CHECKPOINT_NAME",
+    "METRICS_NAME",
+    "TrainConfig",
+    "TrainResult",
+    "TrainingFailed",
+    "TrainingInterrupted",
+    "ValidationFailed",
+    "train",
+]
 # Seed-stream tags of the degradation generator (training steps vs validation batches).
 _TRAIN_STREAM, _VAL_STREAM = 0, 1
 
@@ -127,12 +139,52 @@ class TrainingFailed(RuntimeError):
 
 
 class ValidationFailed(RuntimeError):
-    """Validation raised; the checkpoint of the same step was written before it and is kept."""
+    """Validation raised; the checkpoint of the same step was written before it and is kept.
+    `bad_input`: the validation data was at fault (an InputError), not the run."""
+
+    def __init__(self, message: str, *, bad_input: bool = False) -> None:
+        super().__init__(message)
+        self.bad_input = bad_input
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped the run after `step` of `total` steps; `checkpoint` holds step
+    `checkpoint_step` (None: no checkpoint was written yet)."""
+
+    def __init__(
+        self,
+        step: int,
+        total: int,
+        checkpoint: Path,
+        checkpoint_step: int | None,
+        validating: bool,
+    ) -> None:
+        super().__init__(f"interrupted at step {step}")
+        self.step, self.total = step, total
+        self.checkpoint, self.checkpoint_step = checkpoint, checkpoint_step
+        self.validating = validating
+
+    def line(self) -> str:
+        """What the command prints: where the run stopped and how to go on."""
+        where = f"interrupted at step {self.step} of {self.total}"
+        if self.validating:
+            where += f" while validating step {self.step}"
+        if self.checkpoint_step is None:
+            return f"{where}; no checkpoint written yet; rerun the same command to start again"
+        then = f" (it validates step {self.step} first)" if self.validating else ""
+        return (
+            f"{where}; checkpoint {self.checkpoint} holds step {self.checkpoint_step}; "
+            f"rerun with --resume to continue{then}"
+        )
 
 
 @dataclass
 class TrainResult:
-    """What a finished run reports (also in RUN_DIR/metrics.json)."""
+    """What a finished run reports (also in RUN_DIR/metrics.json).
+
+    `steps_run` counts the steps trained by this call (0: a resumed run that was complete);
+    `validated` lists the steps this call validated. `final_loss` is the last step's loss
+    (that of the last logged step when this call trained none)."""
 
     steps: int
     final_loss: float
@@ -140,6 +192,55 @@ class TrainResult:
     seconds_per_step: float
     parameters: int
     validation: list[dict[str, Any]]
+    steps_run: int = 0
+    validated: list[int] = field(default_factory=list)
+
+
+@dataclass
+class _Progress:
+    """Where a run stands, for the message and checkpoint of an interrupt."""
+
+    completed: int  # steps whose update and log entry are done
+    saved: int | None  # the step OUT/checkpoint.pt holds (None: none yet)
+    in_step: bool = False
+    validating: bool = False
+    validated: list[int] = field(default_factory=list)
+
+
+class _Interrupts:
+    """Ctrl-C (SIGINT) during a run: a training step in progress is finished first (`check`
+    then raises KeyboardInterrupt between steps, where the state is whole); while
+    `immediate` (validating) or at a second Ctrl-C it raises at once. Only the main thread
+    gets signals; elsewhere this installs nothing."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.immediate = False
+        self._previous: Any = None
+        self._installed = False
+
+    def __enter__(self) -> _Interrupts:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+            self._installed = True
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._installed:
+            previous = self._previous
+            signal.signal(
+                signal.SIGINT, signal.default_int_handler if previous is None else previous
+            )
+            self._installed = False
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self.immediate or self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def check(self) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
 
 
 def _generator(seed: int, stream: int, index: int, rank: int) -> torch.Generator:
@@ -220,7 +321,8 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
     if device.type == "cpu":
         torch.use_deterministic_algorithms(True)
     out = Path(config.out)
-    # Everything that can be checked is checked before step 1: the run directory, both caches.
+    # Everything that can be checked is checked before step 1: the run directory, both caches
+    # (the validation GT is read whole, so a bad value in it is found now, not mid-run).
     train_data = CacheData(config.data, ordering=config.ordering)
     train_data.batch([0])
     val_data = _open_validation(config)
@@ -228,6 +330,8 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
         if val_data.config.config_hash != train_data.config.config_hash:
             raise InputError(config.val_data, None, "validation cache has another GT config")
         val_data.batch([0])
+        if context.is_main:
+            val_data.eval_gt()
     if context.is_main:
         prepare_run_dir(out, resume, overwrite)
     barrier(context)
@@ -261,6 +365,8 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
         )
     parameters = count_parameters(inner)
     metrics.update(config=config.to_dict(), parameters=parameters, world_size=context.world_size)
+    progress = _Progress(start_step, start_step if resume else None)
+    interrupts = _Interrupts()
 
     def checkpoint(step: int) -> None:
         if context.is_main:
@@ -268,17 +374,22 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
             save_checkpoint(out / CHECKPOINT_NAME, state)
             write_json(out / METRICS_NAME, metrics)
         barrier(context)
+        progress.saved = step
 
     def validate(step: int) -> None:
         if context.is_main and val_data is not None:
+            interrupts.immediate = progress.validating = True
             try:
                 metrics["val"].append(_validate(inner, val_data, config, device, out, step))
             except Exception as error:
                 raise ValidationFailed(
                     f"validation on {config.val_data} failed at step {step} "
                     f"({type(error).__name__}: {error}); the checkpoint "
-                    f"{out / CHECKPOINT_NAME} of step {step} is kept (--resume continues)"
+                    f"{out / CHECKPOINT_NAME} of step {step} is kept (--resume continues)",
+                    bad_input=isinstance(error, InputError),
                 ) from error
+            interrupts.immediate = progress.validating = False
+            progress.validated.append(step)
             write_json(out / METRICS_NAME, metrics)
         barrier(context)
 
@@ -298,47 +409,87 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
         initial=start_step,
         total=config.steps,
     )
-    for step in bar:
-        started = time.perf_counter()
-        batch = batch_to_device(train_data.batch(sampler.indices(step)), device)
-        generator = _generator(config.seed, _TRAIN_STREAM, step, context.rank)
-        batch = add_degraded_mask(batch, train_data.roi, config.degrade, generator)
-        with autocast(config.amp, device):
-            output = model(batch)
-        _check_finite(output, step)
-        loss, parts = mapgr_loss(output, batch, config.loss, metres)
-        if not math.isfinite(parts["total"]):
-            raise TrainingFailed(f"step {step}: the loss is {parts['total']} ({parts})")
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), max_norm, foreach=True)
-        optimizer.step()
-        scheduler.step()
-        step_seconds.append(time.perf_counter() - started)
-        last_loss = parts["total"]
-        done = step + 1
-        if context.is_main and (step % config.log_every == 0 or done == config.steps):
-            entry = {"step": step, "loss": last_loss, "lr": scheduler.get_last_lr()[0]}
-            metrics["train"].append({**entry, "grad_norm": float(grad_norm), "parts": parts})
-            bar.set_postfix(loss=f"{last_loss:.4f}")
-        validating = val_data is not None and _due(done, config.val_every, config.steps)
-        every = config.checkpoint_every or config.val_every
-        # The checkpoint comes first: a failing validation never loses the steps before it.
-        if validating or _due(done, every, config.steps) or done == end_step:
-            checkpoint(done)
-        if validating:
-            validate(done)
+    try:
+        with interrupts:
+            # The checkpoint comes before its validation, so a run stopped while validating
+            # (killed, interrupted, failed) resumes at that step: it validates it first.
+            if val_data is not None and _missed_validation(start_step, metrics, config):
+                validate(start_step)
+            for step in bar:
+                interrupts.check()
+                progress.in_step = True
+                started = time.perf_counter()
+                batch = batch_to_device(train_data.batch(sampler.indices(step)), device)
+                generator = _generator(config.seed, _TRAIN_STREAM, step, context.rank)
+                batch = add_degraded_mask(batch, train_data.roi, config.degrade, generator)
+                with autocast(config.amp, device):
+                    output = model(batch)
+                _check_finite(output, step)
+                loss, parts = mapgr_loss(output, batch, config.loss, metres)
+                if not math.isfinite(parts["total"]):
+                    raise TrainingFailed(f"step {step}: the loss is {parts['total']} ({parts})")
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                grad_norm = torch.nn.utils.clip_grad_norm_(
+                    model.parameters(), max_norm, foreach=True
+                )
+                optimizer.step()
+                scheduler.step()
+                step_seconds.append(time.perf_counter() - started)
+                last_loss = parts["total"]
+                done = step + 1
+                if context.is_main and (step % config.log_every == 0 or done == config.steps):
+                    entry = {"step": step, "loss": last_loss, "lr": scheduler.get_last_lr()[0]}
+                    metrics["train"].append(
+                        {**entry, "grad_norm": float(grad_norm), "parts": parts}
+                    )
+                    bar.set_postfix(loss=f"{last_loss:.4f}")
+                progress.completed, progress.in_step = done, False
+                interrupts.check()
+                validating = val_data is not None and _due(done, config.val_every, config.steps)
+                every = config.checkpoint_every or config.val_every
+                # The checkpoint comes first: a failing validation never loses the steps before it.
+                if validating or _due(done, every, config.steps) or done == end_step:
+                    checkpoint(done)
+                if validating:
+                    validate(done)
+    except KeyboardInterrupt:
+        bar.close()
+        raise _interrupted(progress, config, out, context.world_size, checkpoint) from None
     bar.close()
-    # A run resumed after its final validation failed validates now.
-    validated = {entry["step"] for entry in metrics["val"]}
-    if val_data is not None and start_step == end_step == config.steps not in validated:
-        validate(end_step)
-    seconds = statistics.median(step_seconds) if step_seconds else float("nan")
-    metrics["seconds_per_step"] = seconds
-    if context.is_main:
+    trained = len(step_seconds)
+    if trained:
+        metrics["seconds_per_step"] = statistics.median(step_seconds)
+    else:  # nothing trained in this call (a finished run resumed): its last loss stands
+        last_loss = metrics["train"][-1]["loss"] if metrics["train"] else float("nan")
+    if context.is_main and (trained or progress.validated):
         write_json(out / METRICS_NAME, metrics)
     first = metrics["train"][0]["loss"] if metrics["train"] else None
-    return TrainResult(end_step, last_loss, first, seconds, parameters, metrics["val"])
+    seconds = float(metrics.get("seconds_per_step", float("nan")))
+    return TrainResult(
+        end_step, last_loss, first, seconds, parameters, metrics["val"], trained, progress.validated
+    )
+
+
+def _interrupted(
+    progress: _Progress,
+    config: TrainConfig,
+    out: Path,
+    world_size: int,
+    checkpoint: Callable[[int], None],
+) -> TrainingInterrupted:
+    """Ctrl-C: save the steps completed since the last checkpoint (one process, between
+    steps: the state is then whole), and say where the run stands."""
+    unsaved = progress.completed not in (0, progress.saved)
+    if world_size == 1 and not progress.in_step and unsaved:
+        checkpoint(progress.completed)
+    return TrainingInterrupted(
+        progress.completed,
+        config.steps,
+        out / CHECKPOINT_NAME,
+        progress.saved,
+        progress.validating,
+    )
 
 
 def _open_validation(config: TrainConfig) -> CacheData | None:
@@ -397,6 +548,8 @@ def _restore(
         previous = json.loads((out / METRICS_NAME).read_text())
         metrics["train"] = [e for e in previous["train"] if e["step"] < step]
         metrics["val"] = [e for e in previous["val"] if e["step"] <= step]
+        if "seconds_per_step" in previous:  # kept when this call trains no step
+            metrics["seconds_per_step"] = previous["seconds_per_step"]
     return step, metrics
 
 
@@ -405,6 +558,13 @@ def _check_finite(output: MapGROutput, step: int) -> None:
     for layer, (logits, points) in enumerate(zip(output.class_logits, output.points, strict=True)):
         if not (bool(torch.isfinite(logits).all()) and bool(torch.isfinite(points).all())):
             raise TrainingFailed(f"step {step}: layer {layer} predicts non-finite values")
+
+
+def _missed_validation(step: int, metrics: dict[str, Any], config: TrainConfig) -> bool:
+    """Whether resumed step `step` is a validation step with no result in the metrics (the
+    run was killed or interrupted while validating it, or the validation failed)."""
+    validated = {entry["step"] for entry in metrics["val"]}
+    return step > 0 and step not in validated and _due(step, config.val_every, config.steps)
 
 
 def _due(done: int, every: int, total: int) -> bool:
