@@ -24,6 +24,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mapdata.cache.batch import SampleBatch, table_to_batch
+from mapdata.cache.finite import first_non_finite
 from mapdata.cache.manifest import MANIFEST_NAME, Manifest
 from mapdata.cache.schema import (
     COLUMN_NAMES,
@@ -184,6 +185,7 @@ class MapCache:
         all_stamps = np.concatenate(stamps) if stamps else np.zeros(0, np.int64)
         selected = select_rows(all_scenes, all_stamps, ids, self.interval, self.interval_scope)
         shard_starts = np.r_[0, np.cumsum(shard_rows)].astype(np.int64)
+        self._shard_starts = shard_starts
         self._shard = (np.searchsorted(shard_starts, selected, side="right") - 1).astype(np.int64)
         self._row = selected - shard_starts[self._shard]
         # Row group and offset of every selected row, so a lookup is a few array reads.
@@ -229,6 +231,7 @@ class MapCache:
         except (OSError, pa.ArrowException) as error:
             where = "" if group is None else f" (row group {group})"
             raise InputError(path, None, f"corrupt shard data{where}: {error}") from error
+        self._check_finite(shard, None if group is None else [group], table)
         return table if stored == columns else with_columns(table, self.config, columns)
 
     def _read_groups(
@@ -244,7 +247,25 @@ class MapCache:
             raise InputError(
                 path, None, f"corrupt shard data (row groups {groups}): {error}"
             ) from error
+        self._check_finite(shard, groups, table)
         return table if stored == wanted else with_columns(table, self.config, wanted)
+
+    def _check_finite(self, shard: int, groups: list[int] | None, table: pa.Table) -> None:
+        """Refuse a NaN or inf coordinate in the rows just read from `shard` (its row
+        `groups`, in this order; None: the whole shard), naming the file and the sample."""
+        found = first_non_finite(table)
+        if found is None:
+            return
+        row = found.row
+        if groups is not None:  # the table's row -> the shard's row
+            starts = self._group_starts[shard]
+            ends = np.r_[starts[1:], self._manifest.shards[shard].num_rows]
+            sizes = (ends - starts)[groups]
+            slot = int(np.searchsorted(np.cumsum(sizes), row, side="right"))
+            row = int(starts[groups[slot]]) + row - int(np.sum(sizes[:slot]))
+        sample_id = self.all_sample_ids[int(self._shard_starts[shard]) + row]
+        path = self.path / self._manifest.shards[shard].file
+        raise InputError(path, sample_id, found.problem())
 
     def _row_group(self, shard: int, group: int) -> pa.Table:
         key = (shard, group)

@@ -108,12 +108,17 @@ def check_sample(sample: MapSample, config: GTConfig, where: str | Path) -> None
             fail(f"instance_polyline[{i}] must be a float32 array")
         if line.ndim != 2 or line.shape[1] != 3:
             fail(f"instance_polyline[{i}] must be [K, 3], got {list(line.shape)}")
+        if not np.isfinite(line).all():
+            fail(f"instance_polyline[{i}] has a non-finite coordinate (NaN or inf)")
     points = sample.instance_points
     want = (n, config.num_points, 3)
     if not (isinstance(points, np.ndarray) and points.dtype == np.float32):
         fail("instance_points must be a float32 array")
     if points.shape != want and not (n == 0 and points.size == 0):
         fail(f"instance_points must be {list(want)}, got {list(points.shape)}")
+    if not np.isfinite(points).all():
+        bad = int(np.flatnonzero(~np.isfinite(points).reshape(n, -1).all(axis=1))[0])
+        fail(f"instance_points[{bad}] has a non-finite coordinate (NaN or inf)")
     if sample.mask is not None:
         mask = sample.mask
         if not (isinstance(mask, np.ndarray) and mask.dtype == np.uint8):

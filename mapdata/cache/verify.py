@@ -9,6 +9,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mapdata.cache.durable import sha256_file
+from mapdata.cache.finite import first_non_finite
 from mapdata.cache.manifest import MANIFEST_NAME, Manifest, shard_index
 
 
@@ -28,10 +29,10 @@ class VerifyReport:
 def verify_cache(path: str | Path) -> VerifyReport:
     """Recompute every shard's sha256 and row count and decode every page (checksums on).
 
-    Also checks first/last sample ids, row order (scene_id, timestamp_ns) inside each shard,
-    sample ids unique across shards, and shard files the manifest does not list (a glob such
-    as DuckDB's `part-*.parquet` would read them). Raises InputError if the manifest itself
-    cannot be read.
+    Also checks first/last sample ids, finite instance coordinates (polylines and points),
+    row order (scene_id, timestamp_ns) inside each shard, sample ids unique across shards, and
+    shard files the manifest does not list (a glob such as DuckDB's `part-*.parquet` would
+    read them). Raises InputError if the manifest itself cannot be read.
     """
     root = Path(path)
     manifest = Manifest.load(root / MANIFEST_NAME)
@@ -62,6 +63,9 @@ def verify_cache(path: str | Path) -> VerifyReport:
         ids = table.column("sample_id").to_pylist()
         if ids and (ids[0], ids[-1]) != (info.first_sample_id, info.last_sample_id):
             report.problems.append(f"{shard}: first/last sample_id differ from the manifest")
+        bad = first_non_finite(table)
+        if bad is not None:
+            report.problems.append(f"{shard} [{ids[bad.row]}]: {bad.problem()}")
         keys = list(
             zip(
                 table.column("scene_id").to_pylist(),
