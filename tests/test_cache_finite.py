@@ -19,7 +19,8 @@ from hypothesis import strategies as st
 
 from mapdata.cache import shards as shards_module
 from mapdata.cache import writer as writer_module
-from mapdata.cache.finite import first_non_finite
+from mapdata.cache.batch import SampleBatch
+from mapdata.cache.finite import first_non_finite, first_non_finite_in_batch
 from mapdata.cache.reader import MapCache
 from mapdata.cache.verify import verify_cache
 from mapdata.cache.writer import CacheWriter
@@ -194,12 +195,13 @@ def test_train_mapgr_exits_2_naming_the_sample(
 
 
 @st.composite
-def geometry_tables(draw: st.DrawFn) -> tuple[pa.Table, tuple[str, int, int] | None]:
-    """A table of both geometry columns (rows of instances of 1-4 vertices, 2 points each),
-    in random chunks, with at most one bad coordinate; and where that coordinate is."""
+def geometry(draw: st.DrawFn) -> tuple[pa.Table, SampleBatch, tuple[str, int, int] | None]:
+    """Both geometry columns of a few rows (instances of 1-4 vertices, 2 points each), as a
+    table in random chunks and as a decoded batch, with at most one bad coordinate; and
+    where that coordinate is (column, row, instance of the row)."""
     counts = draw(st.lists(st.lists(st.integers(1, 4), max_size=3), min_size=1, max_size=6))
     rows_lines = [[np.zeros((k, 3), np.float32) for k in row] for row in counts]
-    rows_points = [np.zeros((len(row), 6), np.float32) for row in counts]
+    rows_points = [np.zeros((len(row), 2, 3), np.float32) for row in counts]
     where: tuple[str, int, int] | None = None
     spots = [(r, i) for r, row in enumerate(counts) for i in range(len(row))]
     if spots and draw(st.booleans()):
@@ -207,7 +209,7 @@ def geometry_tables(draw: st.DrawFn) -> tuple[pa.Table, tuple[str, int, int] | N
         value = draw(st.sampled_from([math.nan, math.inf, -math.inf]))
         column = draw(st.sampled_from(COLUMNS))
         if column == "instance_points":
-            rows_points[row][instance, draw(st.integers(0, 5))] = value
+            rows_points[row][instance, draw(st.integers(0, 1)), draw(st.integers(0, 2))] = value
         else:
             line = rows_lines[row][instance]
             line[draw(st.integers(0, len(line) - 1)), draw(st.integers(0, 2))] = value
@@ -219,23 +221,37 @@ def geometry_tables(draw: st.DrawFn) -> tuple[pa.Table, tuple[str, int, int] | N
                 pa.list_(pa.list_(pa.list_(pa.float32(), 3))),
             ),
             "instance_points": pa.array(
-                [points.tolist() for points in rows_points], pa.list_(pa.list_(pa.float32(), 6))
+                [points.reshape(-1, 6).tolist() for points in rows_points],
+                pa.list_(pa.list_(pa.float32(), 6)),
             ),
         }
     )
     cuts = sorted(draw(st.lists(st.integers(0, len(counts)), max_size=3)))
     bounds = [0, *cuts, len(counts)]
     chunks = [table.slice(a, b - a) for a, b in itertools.pairwise(bounds)]
-    return pa.concat_tables(chunks), where
+    lines = [line for row in rows_lines for line in row]
+    batch = SampleBatch(
+        sample_ids=[f"s{r}" for r in range(len(counts))],
+        instance_start=np.r_[0, np.cumsum([len(row) for row in counts])].astype(np.int64),
+        instance_class=np.zeros(len(lines), np.int8),
+        instance_closed=np.zeros(len(lines), np.bool_),
+        vertex_start=np.r_[0, np.cumsum([len(line) for line in lines])].astype(np.int64),
+        vertices=np.concatenate([*lines, np.zeros((0, 3), np.float32)]),
+        points=np.concatenate([*rows_points, np.zeros((0, 2, 3), np.float32)]),
+        masks=None,
+    )
+    return pa.concat_tables(chunks), batch, where
 
 
-@given(geometry_tables())
-def test_first_non_finite_finds_the_row_and_instance(case: tuple[pa.Table, tuple | None]) -> None:
-    table, where = case
-    found = first_non_finite(table)
-    if where is None:
-        assert found is None
-    else:
-        assert found is not None
-        assert (found.column, found.row, found.instance) == where
-        assert not math.isfinite(found.value)
+@given(geometry())
+def test_non_finite_is_located_in_tables_and_batches(
+    case: tuple[pa.Table, SampleBatch, tuple[str, int, int] | None],
+) -> None:
+    table, batch, where = case
+    for found in (first_non_finite(table), first_non_finite_in_batch(batch)):
+        if where is None:
+            assert found is None
+        else:
+            assert found is not None
+            assert (found.column, found.row, found.instance) == where
+            assert not math.isfinite(found.value)

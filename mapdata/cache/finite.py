@@ -1,9 +1,10 @@
-"""Finding a non-finite coordinate (NaN, ±inf) in a shard table's instance geometry.
+"""Finding a non-finite coordinate (NaN, ±inf) in the instance geometry a reader decodes.
 
 The writer refuses such values, but a shard written or edited by other code keeps a valid
 sha256 and would otherwise fail far from the cache (a Hungarian matcher, a raster, an int cast)
-with no file or sample named. One vectorized pass per column and Arrow chunk; the row and the
-instance are located only once a bad value is found.
+with no file or sample named. One vectorized `np.isfinite` pass per column (of a decoded
+SampleBatch, or per Arrow chunk of a table); the row and the instance are located only once a
+bad value is found.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 
 from mapdata.cache.arrow import list_offsets
+from mapdata.cache.batch import SampleBatch
 
 # The float32 coordinate columns checked on read: (name, list levels above the coordinates).
 GEOMETRY_COLUMNS = {"instance_polyline": 3, "instance_points": 2}
@@ -48,6 +50,24 @@ def first_non_finite(table: pa.Table) -> NonFinite | None:
                 row, instance, value = found
                 return NonFinite(name, first_row + row, instance, value)
             first_row += len(chunk)
+    return None
+
+
+def first_non_finite_in_batch(batch: SampleBatch) -> NonFinite | None:
+    """The first non-finite coordinate of a decoded batch (its row: the batch's sample index),
+    or None; the training read path's check, on the flat arrays it already holds."""
+    for name, values in (("instance_polyline", batch.vertices), ("instance_points", batch.points)):
+        finite = np.isfinite(values)
+        if finite.all():
+            continue
+        index = int(np.argmin(finite.reshape(-1)))
+        if name == "instance_polyline":
+            instance = int(np.searchsorted(batch.vertex_start, index // 3, side="right")) - 1
+        else:
+            instance = index // int(np.prod(values.shape[1:]))
+        row = int(np.searchsorted(batch.instance_start, instance, side="right")) - 1
+        value = float(values.reshape(-1)[index])
+        return NonFinite(name, row, instance - int(batch.instance_start[row]), value)
     return None
 
 

@@ -24,7 +24,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mapdata.cache.batch import SampleBatch, table_to_batch
-from mapdata.cache.finite import first_non_finite
+from mapdata.cache.finite import first_non_finite, first_non_finite_in_batch
 from mapdata.cache.manifest import MANIFEST_NAME, Manifest
 from mapdata.cache.schema import (
     COLUMN_NAMES,
@@ -235,7 +235,12 @@ class MapCache:
         return table if stored == columns else with_columns(table, self.config, columns)
 
     def _read_groups(
-        self, shard: int, groups: list[int], columns: list[str] | None = None
+        self,
+        shard: int,
+        groups: list[int],
+        columns: list[str] | None = None,
+        *,
+        check_finite: bool = True,
     ) -> pa.Table:
         path = self.path / self._manifest.shards[shard].file
         wanted = self._columns if columns is None else columns
@@ -247,7 +252,8 @@ class MapCache:
             raise InputError(
                 path, None, f"corrupt shard data (row groups {groups}): {error}"
             ) from error
-        self._check_finite(shard, groups, table)
+        if check_finite:
+            self._check_finite(shard, groups, table)
         return table if stored == wanted else with_columns(table, self.config, wanted)
 
     def _check_finite(self, shard: int, groups: list[int] | None, table: pa.Table) -> None:
@@ -342,7 +348,8 @@ class MapCache:
             sizes = np.diff(np.r_[starts, self._manifest.shards[shard].num_rows])[needed]
             first_row = np.cumsum(sizes) - sizes  # of each needed group in the table read
             offset = self._row[positions[picked]] - starts[groups[picked]] + first_row[slot]
-            table = self._read_groups(shard, needed.tolist(), columns)
+            # Checked below on the decoded batch: only the rows asked for, no extra pass.
+            table = self._read_groups(shard, needed.tolist(), columns, check_finite=False)
             if not np.array_equal(offset, np.arange(table.num_rows)):  # else: whole groups
                 table = table.take(pa.array(offset, pa.int64()))
             tables.append(table)
@@ -355,9 +362,14 @@ class MapCache:
                 inverse = np.argsort(np.concatenate(order), kind="stable")
                 table = table.take(pa.array(inverse, pa.int64()))
         sample_ids = [self.sample_ids[p] for p in positions.tolist()]
-        return table_to_batch(
+        batch = table_to_batch(
             table, sample_ids, self.config, with_mask=self.with_mask, where=self.path
         )
+        found = first_non_finite_in_batch(batch)
+        if found is not None:
+            shard = self._manifest.shards[int(self._shard[positions[found.row]])]
+            raise InputError(self.path / shard.file, sample_ids[found.row], found.problem())
+        return batch
 
     def __iter__(self) -> Iterator[MapSample]:
         """All samples in row order; reads runs of row groups (~`ITER_ROWS` rows) per call."""
