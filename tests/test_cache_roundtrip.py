@@ -24,7 +24,9 @@ from mapdata.types import CameraRecord, GTConfig, MapSample
 CONFIG = GTConfig(roi=(-3.0, -1.5, 3.0, 1.5), num_points=4, resolution=0.3)
 
 _CACHE_NUMBERS = itertools.count()
-float32s = st.floats(width=32, allow_nan=False, allow_infinity=True)
+# Instance coordinates: every finite float32 (the writer and reader refuse NaN and inf,
+# tests/test_cache_finite.py).
+float32s = st.floats(width=32, allow_nan=False, allow_infinity=False)
 float64s = st.floats(allow_nan=False)
 texts = st.text(max_size=8)
 
