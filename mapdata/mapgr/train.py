@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import statistics
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
@@ -47,6 +45,7 @@ from mapdata.mapgr.distributed import (
     init_distributed,
     run_device,
 )
+from mapdata.mapgr.interrupts import StepInterrupts, TrainingInterrupted
 from mapdata.mapgr.losses import mapgr_loss
 from mapdata.mapgr.model import MapGR, MapGROutput, build_model, count_parameters
 from mapdata.mapgr.predict import SamplePrediction, decode_predictions
@@ -147,37 +146,6 @@ class ValidationFailed(RuntimeError):
         self.bad_input = bad_input
 
 
-class TrainingInterrupted(KeyboardInterrupt):
-    """Ctrl-C stopped the run after `step` of `total` steps; `checkpoint` holds step
-    `checkpoint_step` (None: no checkpoint was written yet)."""
-
-    def __init__(
-        self,
-        step: int,
-        total: int,
-        checkpoint: Path,
-        checkpoint_step: int | None,
-        validating: bool,
-    ) -> None:
-        super().__init__(f"interrupted at step {step}")
-        self.step, self.total = step, total
-        self.checkpoint, self.checkpoint_step = checkpoint, checkpoint_step
-        self.validating = validating
-
-    def line(self) -> str:
-        """What the command prints: where the run stopped and how to go on."""
-        where = f"interrupted at step {self.step} of {self.total}"
-        if self.validating:
-            where += f" while validating step {self.step}"
-        if self.checkpoint_step is None:
-            return f"{where}; no checkpoint written yet; rerun the same command to start again"
-        then = f" (it validates step {self.step} first)" if self.validating else ""
-        return (
-            f"{where}; checkpoint {self.checkpoint} holds step {self.checkpoint_step}; "
-            f"rerun with --resume to continue{then}"
-        )
-
-
 @dataclass
 class TrainResult:
     """What a finished run reports (also in RUN_DIR/metrics.json).
@@ -205,42 +173,6 @@ class _Progress:
     in_step: bool = False
     validating: bool = False
     validated: list[int] = field(default_factory=list)
-
-
-class _Interrupts:
-    """Ctrl-C (SIGINT) during a run: a training step in progress is finished first (`check`
-    then raises KeyboardInterrupt between steps, where the state is whole); while
-    `immediate` (validating) or at a second Ctrl-C it raises at once. Only the main thread
-    gets signals; elsewhere this installs nothing."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        self.immediate = False
-        self._previous: Any = None
-        self._installed = False
-
-    def __enter__(self) -> _Interrupts:
-        if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._handle)
-            self._installed = True
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self._installed:
-            previous = self._previous
-            signal.signal(
-                signal.SIGINT, signal.default_int_handler if previous is None else previous
-            )
-            self._installed = False
-
-    def _handle(self, signum: int, frame: object) -> None:
-        if self.immediate or self.requested:
-            raise KeyboardInterrupt
-        self.requested = True
-
-    def check(self) -> None:
-        if self.requested:
-            raise KeyboardInterrupt
 
 
 def _generator(seed: int, stream: int, index: int, rank: int) -> torch.Generator:
@@ -366,7 +298,7 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
     parameters = count_parameters(inner)
     metrics.update(config=config.to_dict(), parameters=parameters, world_size=context.world_size)
     progress = _Progress(start_step, start_step if resume else None)
-    interrupts = _Interrupts()
+    interrupts = StepInterrupts()
 
     def checkpoint(step: int) -> None:
         if context.is_main:
