@@ -89,6 +89,9 @@ class Manifest:
     discards: dict[str, str] = field(default_factory=dict)
     created_at: str = field(default_factory=_now)
     format_version: int = FORMAT_VERSION
+    # The absolute folder the samples' file paths (images, lidar) are relative to, as the
+    # last conversion run saw it; metadata for readers of the images, not the identity.
+    dataset_root: str | None = None
 
     @property
     def num_samples(self) -> int:
@@ -158,6 +161,7 @@ class Manifest:
             "config_hash": self.config.config_hash,
             "raster_shape": list(self.config.raster_shape),
             "source_options": self.source_options,
+            "dataset_root": self.dataset_root,
             "library_version": self.library_version,
             "versions": dict(sorted(self.versions.items())),
             "shards": [asdict(shard) for shard in self.shards],
@@ -213,6 +217,7 @@ class Manifest:
                 discards={str(k): str(v) for k, v in data.get("discarded_samples", {}).items()},
                 created_at=str(data["created_at"]),
                 format_version=version,
+                dataset_root=_load_dataset_root(data.get("dataset_root")),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as error:
             raise InputError(path, None, f"malformed manifest: {error!r}") from error
@@ -234,6 +239,12 @@ class Manifest:
         if len(set(files)) != len(files):
             raise InputError(path, None, "a shard is listed twice")
         return manifest
+
+
+def _load_dataset_root(data: object) -> str | None:
+    if data is not None and not isinstance(data, str):
+        raise ValueError(f"dataset_root must be a string or null, got {data!r}")
+    return data
 
 
 def _load_source_options(data: object, path: Path) -> SourceOptions | None:

@@ -8,8 +8,9 @@ copying the table into every process. Orderings are derived here with `mapdata.p
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -20,6 +21,11 @@ from mapdata.cache.reader import MapCache
 from mapdata.permute import RingRotations, fill_orderings, ring_rotations
 from mapdata.resample import ArcTable
 from mapdata.types import ORDERINGS, PAD_VALUE, GTConfig, MapSample, num_orderings
+
+if TYPE_CHECKING:
+    from mapdata.cameras.config import CameraConfig
+    from mapdata.cameras.reader import CameraBatch, CameraInputs
+    from mapdata.cameras.source import CameraSource
 
 # The columns a training batch needs (the mask is added when asked for).
 TRAINING_COLUMNS = ("sample_id", "instance_class", "instance_closed", "instance_polyline")
@@ -127,6 +133,34 @@ def _normalize_in_place(points: np.ndarray, config: GTConfig) -> None:
     points[..., 1] /= y_max - y_min
 
 
+@dataclass(frozen=True)
+class CameraSample:
+    """`MapDataset(..., cameras=...)[i]`: the sample and its camera inputs."""
+
+    sample: MapSample
+    cameras: CameraInputs
+
+
+@dataclass(frozen=True)
+class BatchWithCameras:
+    """`MapDataset(..., cameras=...).__getitems__`: the flat batch and its cameras."""
+
+    batch: SampleBatch
+    cameras: CameraBatch
+
+
+def camera_tensors(cameras: CameraBatch) -> dict[str, torch.Tensor]:
+    """The collated camera keys: "images" uint8 [B, N, 3, H, W], "cam_intrinsics" float32
+    [B, N, 3, 3], "cam2ego" and "ego2img" float32 [B, N, 4, 4], "ground_z" float32 [B]."""
+    return {
+        "images": torch.from_numpy(cameras.images),
+        "cam_intrinsics": torch.from_numpy(cameras.cam_intrinsics),
+        "cam2ego": torch.from_numpy(cameras.cam2ego),
+        "ego2img": torch.from_numpy(cameras.ego2img),
+        "ground_z": torch.from_numpy(cameras.ground_z),
+    }
+
+
 class MapDataset(Dataset):
     """A cache as a `torch.utils.data.Dataset` of MapSamples; batch with `dataset.collate`.
 
@@ -136,6 +170,9 @@ class MapDataset(Dataset):
     Reads only the columns a training batch needs (classes, closed flags, polylines, points,
     and the mask when `with_mask`). `interval` / `interval_scope` select frames as `MapCache`
     does; `ordering` is the orderings mode of `collate` (a read-time choice, any cache).
+    With `cameras` (a `CameraConfig`), every sample also carries its camera images and
+    matrices (`mapdata.cameras`, docs/cameras.md): `dataset[i]` is a `CameraSample`, a batch a
+    `BatchWithCameras`, and `collate` adds their keys (`camera_tensors`).
     """
 
     def __init__(
@@ -148,6 +185,7 @@ class MapDataset(Dataset):
         dims: int = 2,
         ordering: str = "maptr_v2",
         with_mask: bool = True,
+        cameras: CameraConfig | None = None,
     ) -> None:
         if ordering not in ORDERINGS:
             raise ValueError(f"ordering must be one of {ORDERINGS}, got {ordering!r}")
@@ -164,27 +202,60 @@ class MapDataset(Dataset):
         self.ordering = ordering
         if dims not in (2, 3):
             raise ValueError(f"dims must be 2 or 3, got {dims}")
+        self.cameras: CameraSource | None = None
+        if cameras is not None:
+            from mapdata.cameras.source import CameraSource
+
+            self.cameras = CameraSource(
+                path, cameras, interval=interval, interval_scope=interval_scope
+            )
+
+    def set_epoch(self, epoch: int) -> None:
+        """Another draw of the colour jitter per epoch (no-op without cameras)."""
+        if self.cameras is not None:
+            self.cameras.set_epoch(epoch)
 
     def __len__(self) -> int:
         return len(self.cache)
 
-    def __getitem__(self, index: int) -> MapSample:
-        return self.cache[index]
+    def __getitem__(self, index: int) -> MapSample | CameraSample:
+        sample = self.cache[index]
+        if self.cameras is None:
+            return sample
+        return CameraSample(sample, self.cameras.sample(index))
 
-    def __getitems__(self, indices: Sequence[int]) -> SampleBatch:
+    def __getitems__(self, indices: Sequence[int]) -> SampleBatch | BatchWithCameras:
         """A whole batch at once, flat (the DataLoader calls this instead of `__getitem__`
         per index when it exists, and hands the result to `collate`)."""
-        return self.cache.read_batch(indices)
+        batch = self.cache.read_batch(indices)
+        if self.cameras is None:
+            return batch
+        return BatchWithCameras(batch, self.cameras.batch(indices))
 
-    def collate(self, samples: SampleBatch | Sequence[MapSample]) -> dict[str, Any]:
+    def collate(
+        self,
+        samples: SampleBatch | BatchWithCameras | Sequence[MapSample] | Sequence[CameraSample],
+    ) -> dict[str, Any]:
         """`collate_batch` with this dataset's config and options (picklable); accepts a
-        SampleBatch (`__getitems__`) or a list of MapSamples (`__getitem__`)."""
+        SampleBatch or BatchWithCameras (`__getitems__`) or a list of MapSamples or
+        CameraSamples (`__getitem__`); camera keys are added when the samples carry them."""
+        cameras = None
+        if isinstance(samples, BatchWithCameras):
+            samples, cameras = samples.batch, samples.cameras
+        elif samples and isinstance(samples[0], CameraSample):
+            from mapdata.cameras.reader import stack_inputs
+
+            cameras = stack_inputs([s.cameras for s in samples])  # type: ignore[union-attr]
+            samples = [s.sample for s in samples]  # type: ignore[union-attr]
         if not isinstance(samples, SampleBatch):
-            samples = SampleBatch.from_samples(samples, self.config)
-        return collate_batch(
+            samples = SampleBatch.from_samples(samples, self.config)  # type: ignore[arg-type]
+        collated = collate_batch(
             samples,
             self.config,
             normalize=self.normalize,
             dims=self.dims,
             ordering=self.ordering,
         )
+        if cameras is not None:
+            collated.update(camera_tensors(cameras))
+        return collated

@@ -68,6 +68,8 @@ class CacheWriter:
     killed at any moment loses at most the shard in progress. `source_options` (the converter
     options besides GTConfig that change which samples exist or what they hold, by CLI flag
     name without dashes) are recorded in the manifest and must match on resume.
+    `dataset_root` (the folder the samples' file paths are relative to) is recorded as
+    metadata (absolute; a resume from another root records the new one).
     """
 
     def __init__(
@@ -82,6 +84,7 @@ class CacheWriter:
         versions: dict[str, str] | None = None,
         row_group_size: int = DEFAULT_ROW_GROUP_SIZE,
         source_options: Mapping[str, SourceValue] | None = None,
+        dataset_root: str | Path | None = None,
     ) -> None:
         if shard_size < 1 or row_group_size < 1:
             raise ValueError("shard_size and row_group_size must be >= 1")
@@ -110,6 +113,8 @@ class CacheWriter:
             self._release_lock()
             raise
         self._done: set[str] = set().union(*self._done_by_scene.values())
+        if dataset_root is not None:  # metadata, not identity: this run's root wins
+            self._manifest.dataset_root = str(Path(dataset_root).resolve())
 
     # -- opening ---------------------------------------------------------------------------
 

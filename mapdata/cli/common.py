@@ -170,9 +170,12 @@ def convert_to_cache(
     tasks: Sequence[Task],
     *,
     desc: str | None = None,
+    dataset_root: str | Path | None = None,
 ) -> ConversionSummary:
     """Run a converter's tasks into the cache the shared options describe (out, split,
     overwrite, shard size, workers, limit, executor); InputError for a refused cache.
+    `dataset_root` (the folder the samples' file paths are relative to) is recorded in the
+    manifest for readers of the images (`mapdata.cameras`).
 
     Ctrl-C returns the partial summary (`interrupted`, exit code 130) after the workers have
     stopped and the samples converted so far are saved: a rerun resumes from there.
@@ -186,6 +189,7 @@ def convert_to_cache(
         shard_size=args.shard_size,
         versions=converter.versions(),
         source_options=converter.source_options(),
+        dataset_root=dataset_root,
     ) as writer:
         options = run_options(args, desc or f"{converter.name} {args.split}")
         try:

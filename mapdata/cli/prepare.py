@@ -63,7 +63,12 @@ def main(dataset: str, argv: list[str] | None = None) -> int:
         return fail(f"bad input: {error}")
     try:
         summary = convert_to_cache(
-            args, config, converter, listing.tasks, desc=f"{prog} {args.split}"
+            args,
+            config,
+            converter,
+            listing.tasks,
+            desc=f"{prog} {args.split}",
+            dataset_root=listing.dataset_root,
         )
     except InputError as error:  # a cache of another config, say
         return fail(f"bad input: {error}")

@@ -18,10 +18,12 @@ from mapdata.types import GTConfig
 
 @dataclass(frozen=True)
 class TaskListing:
-    """The tasks of a split, and lines for the summary (left-out logs, counted and named)."""
+    """The tasks of a split, lines for the summary (left-out logs, counted and named), and
+    the dataset root the samples' file paths are relative to (recorded in the manifest)."""
 
     tasks: tuple[Task, ...]
     notes: tuple[str, ...] = ()
+    dataset_root: str | None = None
 
 
 class DatasetConverter(ABC):

@@ -152,7 +152,7 @@ class Av2Converter(DatasetConverter):
                 raise InputError(found.split_dir, self.split, "no AV2 logs in this split folder")
             root = str(found.dataset_root)
             tasks = tuple(Av2LogTask(p.name, str(p), root) for p in found.log_dirs)
-            listing = TaskListing(tasks, found.notes())
+            listing = TaskListing(tasks, found.notes(), dataset_root=root)
         if not self.nearest_train:
             return listing
         return replace(listing, notes=(*listing.notes, self._read_training_positions()))
@@ -190,7 +190,7 @@ class Av2Converter(DatasetConverter):
             raise InputError(self.root, self.split, f"no log of {self.split_set}/{self.split} here")
         root = str(Path(self.root))
         tasks = tuple(Av2LogTask(n, str(logs[n]), root) for n in kept)
-        return TaskListing(tasks, tuple(notes))
+        return TaskListing(tasks, tuple(notes), dataset_root=root)
 
     def convert_task(self, task: Av2LogTask, skip_ids: frozenset[str]) -> list[MapSample | Discard]:
         """Every frame of one log as a MapSample (or a Discard), sorted by timestamp.

@@ -133,7 +133,9 @@ class NuScenesConverter(DatasetConverter):
             raise InputError(path, None, f"no scene of split {self.split!r} found")
         if self.nearest_train:
             notes = (*notes, self._read_training_positions(assignment))
-        return TaskListing(tuple(sorted(tasks, key=lambda task: task.scene_id)), notes)
+        return TaskListing(
+            tuple(sorted(tasks, key=lambda task: task.scene_id)), notes, dataset_root=self.root
+        )
 
     def _read_training_positions(self, assignment: SplitAssignment) -> str:
         """Read the training split's key-frame positions for `nearest_train_m`; a note."""
