@@ -1,4 +1,5 @@
-"""`mapdata show DIR [--sample ID | --index I] [--out PNG] [--pred FILE]`: one sample as a PNG."""
+"""`mapdata show DIR [--sample ID | --index I] [--out PNG] [--pred FILE] [--cameras]`: one
+sample as a PNG, top-down, or with `--cameras` also drawn into every camera image."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 
 from mapdata.errors import InputError
 from mapdata.viz.render import DEFAULT_SCALE, DEFAULT_SCORE_THRESHOLD
-from mapdata.viz.source import show_sample
+from mapdata.viz.source import show_cameras, show_sample
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,6 +40,18 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"image pixels per raster pixel (default {DEFAULT_SCALE})",
     )
     parser.add_argument("--no-mask", action="store_true", help="leave out the mask tint")
+    parser.add_argument(
+        "--cameras",
+        action="store_true",
+        help="also draw the GT (and predictions) into every camera image, beside the top-down "
+        "view (default output ./<sample-id>_cameras.png)",
+    )
+    parser.add_argument(
+        "--root",
+        type=Path,
+        metavar="DIR",
+        help="dataset root of the images (default: the one the cache recorded), with --cameras",
+    )
     return parser
 
 
@@ -51,6 +64,11 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= args.scale <= 32:
         print(f"mapdata show: --scale must be in [1, 32], got {args.scale}", file=sys.stderr)
         return 2
+    if args.root is not None and not args.cameras:
+        print("mapdata show: --root needs --cameras", file=sys.stderr)
+        return 2
+    if args.cameras:
+        return _show_cameras(args)
     try:
         shown = show_sample(
             args.cache,
@@ -71,6 +89,44 @@ def main(argv: list[str] | None = None) -> int:
     if shown.predictions_missing:
         print(
             f"mapdata show: {args.pred} has no predictions for {shown.sample_id}", file=sys.stderr
+        )
+    print(shown.path)
+    return 0
+
+
+def _show_cameras(args: argparse.Namespace) -> int:
+    try:
+        shown = show_cameras(
+            args.cache,
+            args.out,
+            sample_id=args.sample,
+            index=args.index,
+            predictions_path=args.pred,
+            score_threshold=args.score_threshold,
+            root=args.root,
+            show_mask=not args.no_mask,
+        )
+    except InputError as error:
+        print(f"mapdata show: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"mapdata show: {error}", file=sys.stderr)
+        return 1
+    if shown.predictions_missing:
+        print(
+            f"mapdata show: {args.pred} has no predictions for {shown.sample_id}", file=sys.stderr
+        )
+    if shown.calibration_only:
+        print(
+            f"mapdata show: {shown.sample_id} has no camera records: cameras from its log's "
+            "calibration at the sample's time",
+            file=sys.stderr,
+        )
+    if shown.blank:
+        print(
+            f"mapdata show: {shown.blank} of {shown.cameras} camera images not found: drawn "
+            "on blank canvases",
+            file=sys.stderr,
         )
     print(shown.path)
     return 0

@@ -62,6 +62,69 @@ class Shown:
     predictions_missing: bool
 
 
+def camera_png_name(sample_id: str) -> str:
+    """The default file of a camera picture: `<sanitized sample id>_cameras.png`."""
+    return png_name(sample_id).removesuffix(".png") + "_cameras.png"
+
+
+def show_cameras(
+    cache_dir: str | Path,
+    out: str | Path | None = None,
+    *,
+    sample_id: str | None = None,
+    index: int | None = None,
+    predictions_path: str | Path | None = None,
+    score_threshold: float = DEFAULT_SCORE_THRESHOLD,
+    root: str | Path | None = None,
+    show_mask: bool = True,
+) -> ShownCameras:
+    """`mapdata show --cameras` as a function: the sample's GT (and predictions) drawn into
+    every camera beside its top-down picture. Images come from `root` (default: the cache's
+    recorded `dataset_root`); a missing one is drawn as a blank canvas and counted."""
+    from mapdata.viz.camera_views import sample_views
+    from mapdata.viz.cameras import render_cameras
+
+    sample, config = load_sample(cache_dir, sample_id=sample_id, index=index)
+    cache = MapCache(cache_dir, columns=["cameras", "camera_ego2global"])
+    manifest = cache.manifest
+    recorded = manifest.get("dataset_root")
+    folder = Path(root) if root is not None else Path(recorded) if recorded else None
+    if folder is not None and not folder.is_dir():
+        raise InputError(folder, None, "dataset root is not a folder")
+    sample.cameras = cache.get(sample.sample_id).cameras
+    predictions = None
+    if predictions_path is not None:
+        predictions = load_predictions(predictions_path, sample.sample_id)
+    views = sample_views(sample, str(manifest["dataset"]), config.origin, folder, cache_dir)
+    image = render_cameras(
+        sample,
+        config,
+        views,
+        predictions=predictions,
+        score_threshold=score_threshold,
+        show_mask=show_mask,
+    )
+    target = Path(camera_png_name(sample.sample_id)) if out is None else Path(out)
+    return ShownCameras(
+        save_png(image, target),
+        sample.sample_id,
+        predictions_path is not None and predictions is None,
+        len(views.views),
+        views.missing if folder is not None else len(views.views),
+        views.calibration_only,
+    )
+
+
+@dataclass(frozen=True)
+class ShownCameras(Shown):
+    """What `show_cameras` wrote, and how many of its cameras were drawn without an image,
+    and whether they came from the log's calibration (no camera records in the cache)."""
+
+    cameras: int = 0
+    blank: int = 0
+    calibration_only: bool = False
+
+
 def show_sample(
     cache_dir: str | Path,
     out: str | Path | None = None,
