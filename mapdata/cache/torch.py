@@ -242,7 +242,11 @@ class MapDataset(Dataset):
         cameras = None
         if isinstance(samples, BatchWithCameras):
             samples, cameras = samples.batch, samples.cameras
-        elif samples and isinstance(samples[0], CameraSample):
+        elif (
+            not isinstance(samples, SampleBatch)
+            and samples
+            and isinstance(samples[0], CameraSample)
+        ):
             from mapdata.cameras.reader import stack_inputs
 
             cameras = stack_inputs([s.cameras for s in samples])  # type: ignore[union-attr]
