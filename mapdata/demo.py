@@ -5,8 +5,8 @@ synthetic Argoverse 2 split (sensor layout, read with the real av2 package), bot
 images rendered from their maps (`mapdata.synthetic.camera_render`), converts both
 with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`) with the demo's
 overrides (`DEMO_TRAIN_OPTIONS`), evaluates its predictions with `evaluate_map`, renders pictures
-with `mapdata show`, and prints where everything is. Each step is the same function call as its
-command line.
+with `mapdata show` (top-down, and drawn into the cameras), and prints where everything is.
+Each step is the same function call as its command line.
 """
 
 from __future__ import annotations
@@ -165,6 +165,22 @@ def run_demo(out: Path, steps: int, workers: int, seed: int, threads: int = 0) -
             "0.1",
             "--out",
             str(pictures / f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png"),
+        ],
+    )
+    _step(
+        "mapdata show --cameras (the same sample drawn into its six cameras)",
+        show.main,
+        [
+            str(caches["nuscenes_val"]),
+            "--index",
+            str(DEMO_PICTURE_INDEX),
+            "--pred",
+            str(predictions),
+            "--score-threshold",
+            "0.1",
+            "--cameras",
+            "--out",
+            str(pictures / f"nuscenes_val_{DEMO_PICTURE_INDEX}_cameras.png"),
         ],
     )
     _step(

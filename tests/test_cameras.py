@@ -486,3 +486,17 @@ def test_inverse_rigid_inverts(angles, translation) -> None:
 )
 def test_reduced_decoding_never_goes_below_the_target(size, target, factor) -> None:
     assert reduction_factor(size, target) == factor
+
+
+def test_dataset_root_is_metadata_not_identity(tmp_path: Path) -> None:
+    """A resume from another root is accepted (the root is no part of the cache's identity)
+    and records the new root; a writer given none keeps the recorded one."""
+    from mapdata.cache.writer import CacheWriter
+    from mapdata.types import GTConfig
+
+    config, out = GTConfig(), tmp_path / "cache"
+    for root in (tmp_path / "a", tmp_path / "b", None):
+        with CacheWriter(out, config, "nuscenes", "val", dataset_root=root):
+            pass
+        recorded = json.loads((out / "manifest.json").read_text())["dataset_root"]
+        assert recorded == str((tmp_path / ("a" if root == tmp_path / "a" else "b")).resolve())

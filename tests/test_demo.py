@@ -30,5 +30,9 @@ def test_demo_runs_every_stage_and_learns(
     config = json.loads((tmp_path / "runs" / "mapgr" / "metrics.json").read_text())["config"]
     assert not any(config["degrade"].values()), config["degrade"]
     pictures = sorted(p.name for p in (tmp_path / "pictures").glob("*.png"))
-    assert pictures == ["av2_val_0.png", f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png"]
+    assert pictures == [
+        "av2_val_0.png",
+        f"nuscenes_val_{DEMO_PICTURE_INDEX}_cameras.png",
+        f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png",
+    ]
     assert all((tmp_path / "pictures" / p).stat().st_size > 10_000 for p in pictures)

@@ -6,6 +6,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from mapdata.cache.manifest import MANIFEST_NAME, Manifest
 from mapdata.cache.reader import MapCache
 from mapdata.errors import InputError
 from mapdata.eval import read_predictions
@@ -84,18 +85,16 @@ def show_cameras(
     from mapdata.viz.camera_views import sample_views
     from mapdata.viz.cameras import render_cameras
 
-    sample, config = load_sample(cache_dir, sample_id=sample_id, index=index)
-    cache = MapCache(cache_dir, columns=["cameras", "camera_ego2global"])
-    manifest = cache.manifest
-    recorded = manifest.get("dataset_root")
+    sample, config = load_sample(cache_dir, sample_id=sample_id, index=index)  # with cameras
+    manifest = Manifest.load(Path(cache_dir) / MANIFEST_NAME)
+    recorded = manifest.dataset_root
     folder = Path(root) if root is not None else Path(recorded) if recorded else None
     if folder is not None and not folder.is_dir():
         raise InputError(folder, None, "dataset root is not a folder")
-    sample.cameras = cache.get(sample.sample_id).cameras
     predictions = None
     if predictions_path is not None:
         predictions = load_predictions(predictions_path, sample.sample_id)
-    views = sample_views(sample, str(manifest["dataset"]), config.origin, folder, cache_dir)
+    views = sample_views(sample, manifest.dataset, config.origin, folder, cache_dir)
     image = render_cameras(
         sample,
         config,
