@@ -106,7 +106,8 @@ def test_cli_prints_table_and_writes_json(tmp_path: Path, repo_root: Path) -> No
     assert "mAP_2" in completed.stdout
     assert "divider" in completed.stdout
     result = json.loads(out.read_text())
-    assert set(result) == {"ap", "mAP_1", "mAP_2", "num_samples", "dims"}
+    assert set(result) == {"ap", "mAP_1", "mAP_2", "num_samples", "dims", "protocol"}
+    assert result["protocol"]["name"] == "maptr"
     assert result["num_samples"] == 2 and result["dims"] == 2
     assert "scoring in 2D (x, y): 2D predictions on a 2D GT cache (z = 0)" in completed.stderr
     # A 0.7 m shift: a TP at 1.0 and 1.5 only, for every class.

@@ -163,7 +163,8 @@ def test_thresholds_choose_columns_and_json_shape() -> None:
     gt = scene()
     result = evaluate(gt, as_predictions(gt, shift=0.7), thresholds=(0.5, 1.0, 1.5))
     data = json.loads(json.dumps(result.to_json_dict()))
-    assert list(data) == ["ap", "mAP_1", "mAP_2", "num_samples", "dims"] and data["dims"] == 2
+    assert list(data) == ["ap", "mAP_1", "mAP_2", "num_samples", "dims", "protocol"]
+    assert data["dims"] == 2
     assert list(data["ap"]) == ["divider", "ped_crossing", "boundary"]
     assert list(data["ap"]["divider"]) == ["0.5", "1.0", "1.5"]
     assert data["mAP_1"] == pytest.approx(1 / 3)  # still over 0.2 / 0.5 / 1.0

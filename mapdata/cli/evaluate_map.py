@@ -3,8 +3,16 @@
     evaluate_map --gt CACHE_DIR --pred PRED.parquet [--thresholds 0.2,0.5,1.0,1.5]
                  [--json OUT] [--workers N] [--interval K] [--interval-scope split|scene]
                  [--classes divider,ped_crossing,boundary] [--dims 2|3]
+                 [--protocol maptr|streammapnet] [--raster-iou [--raster-min-score S]]
+                 [--by-leakage [--leak-distance M]]
 
 Prints a table (AP per class per threshold, mAP_1, mAP_2) and writes the JSON of DESIGN.md.
+`--protocol` picks the scoring (mapdata/eval/protocols/*.json; default maptr, GT_SPEC's):
+streammapnet resamples to 200 points and takes one mAP over thresholds set by the cache's ROI
+(a ROI it has none for exits 2). `--raster-iou` adds the per-class IoU of the rasterized
+predictions against the cache's masks; `--by-leakage` adds the APs of leaking and
+non-leaking samples (the cache's nearest_train_m below / not below --leak-distance; a cache
+without it exits 2, before the evaluation).
 Distances are 3D (x, y, z; the baseline's AV2 3D protocol) when the predictions are 3D and
 the GT cache is (some z != 0), else 2D; one note says which and why; `--dims` overrides
 (`--dims 3` needs 3D predictions); the JSON records the dims used.
@@ -23,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import tempfile
@@ -31,9 +40,13 @@ from pathlib import Path
 
 from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import InputError
-from mapdata.eval import DEFAULT_THRESHOLDS, evaluate
-from mapdata.eval.gt import GTSelection, read_gt
+from mapdata.eval import evaluate
+from mapdata.eval.ap import EvalResult
+from mapdata.eval.gt import GTSelection, cache_config, read_gt, read_nearest_train
+from mapdata.eval.leakage import DEFAULT_LEAK_DISTANCE_M, evaluate_parts, split_by_leakage
 from mapdata.eval.predictions import predictions_dims, read_predictions
+from mapdata.eval.protocol import PROTOCOLS, ProtocolError, load_protocol
+from mapdata.eval.raster_iou import raster_iou
 from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
 from mapdata.types import ALL_CLASS_NAMES
 
@@ -71,8 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--thresholds",
         type=parse_thresholds,
-        default=DEFAULT_THRESHOLDS,
-        help="AP columns in metres (default 0.2,0.5,1.0,1.5); mAP_1/mAP_2 use their own sets",
+        default=None,
+        help="AP columns in metres (default: the protocol's, 0.2,0.5,1.0,1.5 for maptr); "
+        "its mean APs use their own sets",
     )
     parser.add_argument("--json", type=Path, default=None, help="write the result JSON here")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
@@ -105,6 +119,39 @@ def build_parser() -> argparse.ArgumentParser:
         "z interpolated; needs 3D predictions); default: 3 for 3D predictions on a GT cache "
         "with z, else 2",
     )
+    parser.add_argument(
+        "--protocol",
+        choices=PROTOCOLS,
+        default="maptr",
+        help="maptr (default): 100 points, mAP_1 and mAP_2; streammapnet: 200 points, one mAP "
+        "over 0.5/1.0/1.5 m (60 x 30 m ROI) or 1.0/1.5/2.0 m (100 x 50 m)",
+    )
+    parser.add_argument(
+        "--raster-iou",
+        action="store_true",
+        help="also report the per-class IoU of the rasterized predictions against the "
+        "cache's masks (HDMapNet's IoU)",
+    )
+    parser.add_argument(
+        "--raster-min-score",
+        type=float,
+        default=None,
+        help="with --raster-iou: draw only predictions scoring at least this (default: all, "
+        "as HDMapNet draws every predicted line)",
+    )
+    parser.add_argument(
+        "--by-leakage",
+        action="store_true",
+        help="also report AP for leaking and non-leaking samples separately (the cache's "
+        "nearest_train_m, from prepare_* --nearest-train)",
+    )
+    parser.add_argument(
+        "--leak-distance",
+        type=float,
+        default=DEFAULT_LEAK_DISTANCE_M,
+        help="with --by-leakage: a sample leaks when nearest_train_m is below this many "
+        "metres (default 5)",
+    )
     return parser
 
 
@@ -116,6 +163,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"evaluate_map: --{name} must be >= 1, got {getattr(args, name)}", file=sys.stderr
             )
             return 2
+    problem = _bad_new_options(args)
+    if problem:
+        print(f"evaluate_map: {problem}", file=sys.stderr)
+        return 2
     if args.json is not None:
         problem = _unwritable(args.json)
         if problem:
@@ -123,6 +174,16 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     started = time.perf_counter()
     try:
+        try:
+            scoring = load_protocol(args.protocol).scoring(cache_config(args.gt).roi)
+        except ProtocolError as error:
+            raise InputError(args.gt, None, f"--protocol {args.protocol}: {error}") from None
+        leakage = None
+        if args.by_leakage:
+            distances = read_nearest_train(
+                args.gt, interval=args.interval, interval_scope=args.interval_scope
+            )
+            leakage = split_by_leakage(distances, args.leak_distance, str(args.gt))
         pred_dims = predictions_dims(args.pred)
         if args.dims == 3 and pred_dims == 2:
             raise InputError(
@@ -168,14 +229,44 @@ def main(argv: list[str] | None = None) -> int:
             gt_source=str(args.gt),
             pred_source=str(args.pred),
             dims=dims,
+            scoring=scoring,
         )
+        document = result.to_json_dict()
+        if leakage is not None:
+
+            def evaluate_part(part_gt: dict, part_pred: dict) -> EvalResult:
+                return evaluate(
+                    part_gt,
+                    part_pred,
+                    args.thresholds,
+                    classes=classes,
+                    workers=args.workers,
+                    gt_source=str(args.gt),
+                    pred_source=str(args.pred),
+                    dims=dims,
+                    scoring=scoring,
+                )
+
+            document["by_leakage"] = evaluate_parts(
+                gt.frames, predictions, leakage, args.leak_distance, evaluate_part
+            )
+        if args.raster_iou:
+            document["raster_iou"] = raster_iou(
+                args.gt,
+                predictions,
+                classes,
+                interval=args.interval,
+                interval_scope=args.interval_scope,
+                min_score=args.raster_min_score,
+            )
     except InputError as error:
         print(f"evaluate_map: bad input: {error}", file=sys.stderr)
         return 2
     print(result.table())
+    _print_extras(document)
     if args.json is not None:
         try:
-            args.json.write_text(json.dumps(result.to_json_dict(), indent=2) + "\n")
+            args.json.write_text(json.dumps(document, indent=2) + "\n")
         except OSError as error:
             print(f"evaluate_map: cannot write {args.json}: {error}", file=sys.stderr)
             return 1
@@ -183,9 +274,39 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"evaluated {result.num_samples} samples, {sum(result.num_pred.values())} predictions "
         f"against {sum(result.num_gt.values())} GT in {result.dims}D in {seconds:.1f} s: "
-        f"mAP_1 {result.mAP_1:.4f}, mAP_2 {result.mAP_2:.4f}"
+        f"{result.summary()}"
     )
     return 0
+
+
+def _bad_new_options(args: argparse.Namespace) -> str | None:
+    """The problem with --leak-distance / --raster-min-score, or None."""
+    if not (0.0 < args.leak_distance < float("inf")):
+        return f"--leak-distance must be finite metres > 0, got {args.leak_distance}"
+    if args.raster_min_score is not None and not args.raster_iou:
+        return "--raster-min-score needs --raster-iou"
+    if args.raster_min_score is not None and not math.isfinite(args.raster_min_score):
+        return f"--raster-min-score must be finite, got {args.raster_min_score}"
+    return None
+
+
+def _print_extras(document: dict) -> None:
+    """The --by-leakage and --raster-iou lines under the table."""
+    by_leakage = document.get("by_leakage")
+    if by_leakage is not None:
+        distance = by_leakage["leak_distance_m"]
+        for part, label in (("leaking", "<"), ("non_leaking", ">=")):
+            count = by_leakage["num_samples"][part]
+            scored = by_leakage[part]
+            means = (
+                "no samples"
+                if scored is None
+                else ", ".join(f"{k} {v:.4f}" for k, v in scored.items() if k.startswith("mAP"))
+            )
+            print(f"{part} (nearest_train_m {label} {distance:g} m, {count} samples): {means}")
+    if "raster_iou" in document:
+        cells = ", ".join(f"{name} {iou:.4f}" for name, iou in document["raster_iou"].items())
+        print(f"raster IoU: {cells}")
 
 
 def _unwritable(path: Path) -> str | None:

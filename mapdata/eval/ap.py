@@ -1,4 +1,8 @@
-"""Pooled VOC-area average precision and the evaluation result (DESIGN.md JSON shape)."""
+"""Pooled VOC-area average precision and the evaluation result (DESIGN.md JSON shape).
+
+The VOC area is the rule of both shipped protocols (MapTR's `mean_ap.average_precision` and
+StreamMapNet's `AP.average_precision`, mode 'area', compute it the same way).
+"""
 
 from __future__ import annotations
 
@@ -7,10 +11,12 @@ from typing import Any
 
 import numpy as np
 
-# The two threshold sets of the MapTR-family papers, in metres.
-MAP1_THRESHOLDS: tuple[float, ...] = (0.2, 0.5, 1.0)
-MAP2_THRESHOLDS: tuple[float, ...] = (0.5, 1.0, 1.5)
-DEFAULT_THRESHOLDS: tuple[float, ...] = (0.2, 0.5, 1.0, 1.5)
+from mapdata.eval.protocol import MAPTR_SCORING, Scoring
+
+# The two threshold sets of the MapTR-family papers, in metres (the maptr protocol's).
+MAP1_THRESHOLDS: tuple[float, ...] = MAPTR_SCORING.mean_aps["mAP_1"]
+MAP2_THRESHOLDS: tuple[float, ...] = MAPTR_SCORING.mean_aps["mAP_2"]
+DEFAULT_THRESHOLDS: tuple[float, ...] = MAPTR_SCORING.ap_thresholds
 
 
 def threshold_key(threshold: float) -> str:
@@ -45,29 +51,44 @@ def mean_ap(ap: dict[str, dict[float, float]], thresholds: tuple[float, ...]) ->
 
 @dataclass(frozen=True)
 class EvalResult:
-    """AP per class name per threshold (metres, float keys), both mAPs, counts for the report,
-    and the dimensions the distances were measured in (2: x, y; 3: x, y, z)."""
+    """AP per class name per threshold (metres, float keys), the protocol's mean APs by name
+    (MapTR: mAP_1, mAP_2; StreamMapNet: mAP), counts for the report, the dimensions the
+    distances were measured in (2: x, y; 3: x, y, z) and the scoring applied."""
 
     ap: dict[str, dict[float, float]]
-    mAP_1: float
-    mAP_2: float
+    mean_aps: dict[str, float]
     num_samples: int
     num_gt: dict[str, int]
     num_pred: dict[str, int]
+    scoring: Scoring
     dims: int = 2
 
+    @property
+    def mAP_1(self) -> float:
+        """MapTR's mAP over 0.2 / 0.5 / 1.0 m (KeyError under another protocol)."""
+        return self.mean_aps["mAP_1"]
+
+    @property
+    def mAP_2(self) -> float:
+        """MapTR's mAP over 0.5 / 1.0 / 1.5 m, the papers' main number."""
+        return self.mean_aps["mAP_2"]
+
     def to_json_dict(self) -> dict[str, Any]:
-        """The `evaluate_map --json` document of DESIGN.md."""
+        """The `evaluate_map --json` document of DESIGN.md, with the protocol applied."""
         return {
             "ap": {
                 name: {threshold_key(t): value for t, value in per_threshold.items()}
                 for name, per_threshold in self.ap.items()
             },
-            "mAP_1": self.mAP_1,
-            "mAP_2": self.mAP_2,
+            **self.mean_aps,
             "num_samples": self.num_samples,
             "dims": self.dims,
+            "protocol": self.scoring.to_json_dict(),
         }
+
+    def summary(self) -> str:
+        """'mAP_1 0.5500, mAP_2 0.7300': the mean APs for a one-line report."""
+        return ", ".join(f"{name} {value:.4f}" for name, value in self.mean_aps.items())
 
     def table(self) -> str:
         """A fixed-width text table: one row per class, one column per threshold."""
@@ -80,8 +101,13 @@ class EvalResult:
             cells = "".join(f"{per_threshold[k]:>9.4f}" for k in keys)
             lines.append(f"{name:<14}{self.num_gt[name]:>8}{self.num_pred[name]:>9}{cells}")
         lines.append("-" * len(header))
-        lines.append(f"mAP_1 (0.2/0.5/1.0 m): {self.mAP_1:.4f}")
-        lines.append(f"mAP_2 (0.5/1.0/1.5 m): {self.mAP_2:.4f}")
+        for name, value in self.mean_aps.items():
+            over = "/".join(threshold_key(t) for t in self.scoring.mean_aps[name])
+            lines.append(f"{name} ({over} m): {value:.4f}")
         lines.append(f"samples: {self.num_samples}")
         lines.append(f"scored in {self.dims}D ({', '.join('xyz'[: self.dims])})")
+        used = self.scoring
+        lines.append(
+            f"protocol: {used.protocol} v{used.version} ({used.num_points} points per line)"
+        )
         return "\n".join(lines)

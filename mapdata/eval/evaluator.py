@@ -4,7 +4,9 @@ The in-memory API (the trainer calls it; `evaluate_map` wraps it). Frames are pr
 fixed-size batches of sample ids in sorted order, optionally in a process pool; the batching
 does not depend on the number of workers, so results are identical for any `workers`.
 Distances are 2D (x, y) by default, or 3D (x, y, z: the baseline's AV2 3D protocol, lines
-resampled by their 2D arc length with z interpolated) with `dims=3`.
+resampled by their 2D arc length with z interpolated) with `dims=3`. The `scoring` (a protocol
+applied to the cache's ROI, `mapdata.eval.protocol`) sets the points per resampled line and the
+named mean APs; the default is MapTR's (GT_SPEC).
 """
 
 from __future__ import annotations
@@ -17,16 +19,10 @@ import numpy as np
 from tqdm import tqdm
 
 from mapdata.errors import InputError
-from mapdata.eval.ap import (
-    DEFAULT_THRESHOLDS,
-    MAP1_THRESHOLDS,
-    MAP2_THRESHOLDS,
-    EvalResult,
-    average_precision,
-    mean_ap,
-)
+from mapdata.eval.ap import EvalResult, average_precision, mean_ap
 from mapdata.eval.matching import LineSet, greedy_true_positives, nearest_gt
-from mapdata.eval.resample import EVAL_NUM_POINTS, resample_flat_coordinates
+from mapdata.eval.protocol import MAPTR_SCORING, Scoring
+from mapdata.eval.resample import resample_flat_coordinates
 from mapdata.types import ALL_CLASS_NAMES, CLASS_NAMES
 
 # (classes int [N], polylines: N arrays [K >= 2, >= dims], x/y (and z when dims is 3) used)
@@ -54,6 +50,7 @@ class _Batch:
     pred: _Lines
     pred_score: np.ndarray
     thresholds: np.ndarray
+    num_points: int
 
 
 @dataclass(frozen=True)
@@ -71,7 +68,7 @@ class _BatchOutcome:
 def evaluate(
     gt: Mapping[str, GTFrame],
     pred: Mapping[str, PredFrame],
-    thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
+    thresholds: Sequence[float] | None = None,
     *,
     classes: Sequence[str] = CLASS_NAMES,
     workers: int = 1,
@@ -79,13 +76,16 @@ def evaluate(
     gt_source: str = "<gt>",
     pred_source: str = "<predictions>",
     dims: int = 2,
+    scoring: Scoring = MAPTR_SCORING,
 ) -> EvalResult:
-    """AP per class and threshold, mAP_1 and mAP_2 (GT_SPEC, "Evaluation").
+    """AP per class and threshold and the scoring's mean APs (default MapTR's mAP_1 and mAP_2,
+    GT_SPEC "Evaluation"; `scoring` may be another protocol's, `Protocol.scoring(roi)`).
 
     `classes` names the scored classes (a GT cache's `config.classes`, or a subset): AP for
     each, mAPs over them. GT of other classes is not scored; a prediction of another class is
     an InputError naming it (`evaluate_map --classes` drops those first). `thresholds`
-    chooses the AP columns of the result; mAP_1 and mAP_2 always use their own sets.
+    chooses the AP columns of the result (default: every threshold of the scoring's mean
+    APs); the mean APs always use their own sets.
     Predictions for a sample id absent from `gt` raise InputError naming it; a GT frame
     without predictions counts its GT as missed. `gt_source` / `pred_source` name the inputs
     in error messages (the CLI passes the file paths). `dims` 2 scores x, y; 3 scores x, y, z
@@ -94,8 +94,8 @@ def evaluate(
     if dims not in (2, 3):
         raise ValueError(f"dims must be 2 or 3, got {dims}")
     scored = scored_class_ids(classes)
-    requested = _check_thresholds(thresholds)
-    evaluated = tuple(sorted(set(requested) | set(MAP1_THRESHOLDS) | set(MAP2_THRESHOLDS)))
+    requested = _check_thresholds(scoring.ap_thresholds if thresholds is None else thresholds)
+    evaluated = tuple(sorted(set(requested) | set(scoring.ap_thresholds)))
     unknown = sorted(set(pred) - set(gt))
     if unknown:
         raise InputError(
@@ -107,7 +107,14 @@ def evaluate(
         raise ValueError(f"workers must be >= 1, got {workers}")
     sample_ids = sorted(gt)
     batches = _batches(
-        gt, pred, sample_ids, np.asarray(evaluated), scored, gt_source, pred_source, dims
+        gt,
+        pred,
+        sample_ids,
+        np.asarray(evaluated),
+        scored,
+        (gt_source, pred_source),
+        dims,
+        scoring.num_points,
     )
     num_batches = -(-len(sample_ids) // FRAMES_PER_BATCH)
     outcomes: list[_BatchOutcome] = []
@@ -115,7 +122,7 @@ def evaluate(
         for outcome in _run(batches, workers):
             outcomes.append(outcome)
             bar.update()
-    return _summarize(outcomes, scored, evaluated, requested, len(sample_ids), dims)
+    return _summarize(outcomes, scored, evaluated, requested, len(sample_ids), dims, scoring)
 
 
 def scored_class_ids(classes: Sequence[str]) -> tuple[int, ...]:
@@ -156,12 +163,12 @@ def match_batch(batch: _Batch) -> _BatchOutcome:
     gt = LineSet(
         batch.gt.frame,
         batch.gt.class_id,
-        *resample_flat_coordinates(batch.gt.vertices, batch.gt.counts, EVAL_NUM_POINTS, dims),
+        *resample_flat_coordinates(batch.gt.vertices, batch.gt.counts, batch.num_points, dims),
     )
     pred = LineSet(
         batch.pred.frame,
         batch.pred.class_id,
-        *resample_flat_coordinates(batch.pred.vertices, batch.pred.counts, EVAL_NUM_POINTS, dims),
+        *resample_flat_coordinates(batch.pred.vertices, batch.pred.counts, batch.num_points, dims),
     )
     best, best_cd = nearest_gt(pred, gt, batch.thresholds)
     true_positive = greedy_true_positives(
@@ -184,10 +191,11 @@ def _batches(
     sample_ids: list[str],
     thresholds: np.ndarray,
     scored: tuple[int, ...],
-    gt_source: str,
-    pred_source: str,
+    sources: tuple[str, str],
     dims: int,
+    num_points: int,
 ) -> Iterator[_Batch]:
+    gt_source, pred_source = sources
     for start in range(0, len(sample_ids), FRAMES_PER_BATCH):
         ids = sample_ids[start : start + FRAMES_PER_BATCH]
         frames = list(range(start, start + len(ids)))
@@ -220,6 +228,7 @@ def _batches(
             pred=pred_lines,
             pred_score=np.concatenate([np.zeros(0), *scores]),
             thresholds=thresholds,
+            num_points=num_points,
         )
 
 
@@ -343,6 +352,7 @@ def _summarize(
     requested: tuple[float, ...],
     num_samples: int,
     dims: int,
+    scoring: Scoring,
 ) -> EvalResult:
     frame = np.concatenate([o.frame for o in outcomes] or [np.zeros(0, np.int64)])
     rank = np.concatenate([o.rank for o in outcomes] or [np.zeros(0, np.int64)])
@@ -370,10 +380,10 @@ def _summarize(
     ap = {name: {t: per[t] for t in requested} for name, per in all_ap.items()}
     return EvalResult(
         ap=ap,
-        mAP_1=mean_ap(all_ap, MAP1_THRESHOLDS),
-        mAP_2=mean_ap(all_ap, MAP2_THRESHOLDS),
+        mean_aps={name: mean_ap(all_ap, t) for name, t in scoring.mean_aps.items()},
         num_samples=num_samples,
         num_gt=num_gt,
         num_pred=num_pred,
+        scoring=scoring,
         dims=dims,
     )

@@ -4,6 +4,9 @@ Reads only the columns the metric needs (sample_id, instance_class, instance_pol
 stored float32 x, y, z vertices) through `mapdata.cache.reader.MapCache`, in the cache's row
 order. A cache is "3D" when some selected GT vertex has z != 0 (AV2 keeps the map's heights;
 nuScenes maps are 2D and stored with z = 0): that is where 3D scoring means something.
+`cache_config` reads only the manifest (the ROI a protocol's thresholds depend on) and
+`read_nearest_train` only the `nearest_train_m` column (`evaluate_map --by-leakage`), so that
+`evaluate_map` can refuse an input before the expensive reads.
 """
 
 from __future__ import annotations
@@ -14,10 +17,12 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from mapdata.cache.manifest import MANIFEST_NAME, Manifest
 from mapdata.cache.reader import MapCache
 from mapdata.errors import InputError
 from mapdata.eval.columns import list_column, nested_lines_column
 from mapdata.eval.evaluator import GTFrame
+from mapdata.types import GTConfig
 
 GT_COLUMNS = ("sample_id", "instance_class", "instance_polyline")
 
@@ -80,3 +85,24 @@ def read_gt(
     frames = {sid: (classes[row], polylines[row]) for row, sid in enumerate(sample_ids)}
     has_z = bool(np.any(lines.vertices[:, 2] != 0.0))
     return GTSelection(frames, frozenset(cache.all_sample_ids), cache.config.classes, has_z)
+
+
+def cache_config(cache_dir: str | Path) -> GTConfig:
+    """The GT config of a cache, from its manifest alone (InputError when there is none)."""
+    return Manifest.load(Path(cache_dir) / MANIFEST_NAME).config
+
+
+def read_nearest_train(
+    cache_dir: str | Path, *, interval: int = 1, interval_scope: str = "split"
+) -> dict[str, float | None]:
+    """{sample_id: nearest_train_m} of the selected samples (None where not recorded: a
+    format-2 cache, or one prepared without --nearest-train)."""
+    cache = MapCache(
+        cache_dir,
+        interval=interval,
+        interval_scope=interval_scope,
+        columns=["sample_id", "nearest_train_m"],
+    )
+    table = cache.read_columns(["sample_id", "nearest_train_m"])
+    sample_ids = [str(s) for s in table["sample_id"].to_pylist()]
+    return dict(zip(sample_ids, table["nearest_train_m"].to_pylist(), strict=True))
