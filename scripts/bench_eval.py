@@ -8,9 +8,11 @@ The reference (tests/reference/eval.py: python loops, shapely resampling, one CD
 is too slow for every frame: it runs on a subset and its time is extrapolated per frame.
 `--dims 3` gives every line a z (on a tilted ground plane per frame; each prediction off it
 by up to 0.6 m) and scores in 3D, the reference with the baseline's code_size 3.
+`--protocol streammapnet` scores the same job by StreamMapNet's protocol (200 points, its
+60 x 30 m thresholds), against its literal transcription (tests/reference/streammapnet_eval.py).
 
     PYTHONPATH=. python scripts/bench_eval.py [--frames 6019] [--reference-frames 50] [--quick]
-                                              [--dims 2|3]
+                                              [--dims 2|3] [--protocol maptr|streammapnet]
 """
 
 from __future__ import annotations
@@ -19,8 +21,10 @@ import numpy as np
 from benchlib import bench_parser, medians, parse_args, run
 
 from mapdata.eval import evaluate
+from mapdata.eval.protocol import PROTOCOLS, load_protocol
 from mapdata.eval.resample import resample_polylines
 from tests.reference.eval import reference_evaluate
+from tests.reference.streammapnet_eval import reference_evaluate_streammapnet
 
 X_MIN, X_MAX, Y_MIN, Y_MAX = -30.0, 30.0, -15.0, 15.0
 PER_CLASS = 9
@@ -128,20 +132,32 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table")
     parser.add_argument("--dims", type=int, choices=(2, 3), default=2, help="2D or 3D scoring")
+    parser.add_argument("--protocol", choices=PROTOCOLS, default="maptr", help="scoring protocol")
     args = parse_args(parser, argv, QUICK_ARGS)
+    if args.protocol == "streammapnet" and args.dims == 3:
+        parser.error("--protocol streammapnet scores in 2D here (its reference is 2D)")
+    scoring = load_protocol(args.protocol).scoring((X_MIN, Y_MIN, X_MAX, Y_MAX))
+
+    def reference_of(sub_gt: dict, sub_pred: dict) -> dict:
+        if args.protocol == "streammapnet":
+            return reference_evaluate_streammapnet(sub_gt, sub_pred, (X_MAX - X_MIN, Y_MAX - Y_MIN))
+        return reference_evaluate(sub_gt, sub_pred, code_size=args.dims)
 
     gt, pred = make_job(args.frames, dims=args.dims)
     num_pred = sum(len(p[0]) for p in pred.values())
     num_gt = sum(len(g[0]) for g in gt.values())
-    full = medians(lambda: evaluate(gt, pred, workers=args.workers, dims=args.dims), args.repeats)
+    full = medians(
+        lambda: evaluate(gt, pred, workers=args.workers, dims=args.dims, scoring=scoring),
+        args.repeats,
+    )
     wall, cpu, fast = full.wall, full.cpu, full.result
 
     subset = sorted(gt)[: args.reference_frames]
     sub_gt = {sid: gt[sid] for sid in subset}
     sub_pred = {sid: pred[sid] for sid in subset}
-    ref = medians(lambda: reference_evaluate(sub_gt, sub_pred, code_size=args.dims), 1)
+    ref = medians(lambda: reference_of(sub_gt, sub_pred), 1)
     ref_wall, ref_cpu, reference = ref.wall, ref.cpu, ref.result
-    sub = medians(lambda: evaluate(sub_gt, sub_pred, dims=args.dims), args.repeats)
+    sub = medians(lambda: evaluate(sub_gt, sub_pred, dims=args.dims, scoring=scoring), args.repeats)
     sub_cpu, sub_fast = sub.cpu, sub.result
     per_frame = ref_cpu / len(subset)
     worst = max(
@@ -154,9 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         ("reference", f"first {len(subset)}", ref_wall, ref_cpu, per_frame),
     ]
     notes = [
-        f"job: {args.frames} frames ({args.dims}D), {num_gt} GT, {num_pred} predictions; "
-        "fast path: medians of "
-        f"{args.repeats}; mAP_1 {fast.mAP_1:.4f}, mAP_2 {fast.mAP_2:.4f}",
+        f"job: {args.frames} frames ({args.dims}D, protocol {args.protocol}), {num_gt} GT, "
+        f"{num_pred} predictions; fast path: medians of {args.repeats}; {fast.summary()}",
         f"reference extrapolated to {args.frames} frames: {per_frame * args.frames:.0f} s CPU",
         f"speed-up, CPU per frame: {per_frame / (cpu / args.frames):.0f}x over the full job, "
         f"{ref_cpu / sub_cpu:.0f}x on the same {len(subset)} frames",

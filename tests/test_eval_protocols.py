@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from mapdata.cache.reader import MapCache
@@ -18,7 +17,11 @@ from mapdata.eval.protocol import ProtocolError, load_protocol
 from mapdata.eval.raster_iou import prediction_mask
 from mapdata.types import ALL_CLASS_NAMES, GTConfig
 from tests.eval_jobs import noisy_predictions, write_job_cache
-from tests.reference.streammapnet_eval import CAT2ID, raster_evaluate, vector_evaluate
+from tests.reference.streammapnet_eval import (
+    CAT2ID,
+    raster_evaluate,
+    reference_evaluate_streammapnet,
+)
 
 # `evaluate_map` on the job below (write_job_cache(GTConfig()), noisy_predictions) at the commit
 # before protocols (7e09c55): the maptr protocol must keep giving these floats.
@@ -78,26 +81,6 @@ def test_maptr_protocol_output_is_unchanged(tmp_path: Path) -> None:
     }
 
 
-def streammapnet_inputs(cache: Path, pred: Path) -> tuple[dict, dict]:
-    """The GT and predictions in the reference's shapes: gts {token: {label: [vectors]}},
-    results {token: {'vectors', 'scores', 'labels'}}, labels StreamMapNet's ids."""
-    label_of = {ALL_CLASS_NAMES.index(name): label for name, label in CAT2ID.items()}
-    gts = {}
-    for token, (classes, lines) in load_gt(cache).items():
-        gts[token] = {label: [] for label in CAT2ID.values()}
-        for class_id, line in zip(classes.tolist(), lines, strict=True):
-            gts[token][label_of[class_id]].append(line)
-    results = {
-        token: {
-            "vectors": [np.asarray(line) for line in lines],
-            "scores": list(scores),
-            "labels": [label_of[int(c)] for c in classes],
-        }
-        for token, (classes, scores, lines) in read_predictions(pred).items()
-    }
-    return gts, results
-
-
 @pytest.mark.parametrize(
     ("roi", "resolution", "thresholds"),
     [
@@ -110,17 +93,16 @@ def test_streammapnet_protocol_equals_its_reference(
 ) -> None:
     cache, pred = job(tmp_path, GTConfig(roi=roi, resolution=resolution))
     result = run(cache, pred, tmp_path / "out.json", "--protocol", "streammapnet")
-    gts, results = streammapnet_inputs(cache, pred)
-    reference = vector_evaluate(gts, results, (roi[2] - roi[0], roi[3] - roi[1]))
+    reference = reference_evaluate_streammapnet(
+        load_gt(cache), read_predictions(pred), (roi[2] - roi[0], roi[3] - roi[1])
+    )
     assert set(result) == {"ap", "mAP", "num_samples", "dims", "protocol"}
     assert result["protocol"]["num_points"] == 200
     assert result["protocol"]["mean_aps"] == {"mAP": [float(t) for t in thresholds]}
     for name in CAT2ID:
         assert list(result["ap"][name]) == list(thresholds)
         for key in thresholds:
-            assert result["ap"][name][key] == pytest.approx(
-                reference[name][f"AP@{float(key)}"], abs=1e-9
-            )
+            assert result["ap"][name][key] == pytest.approx(reference["ap"][name][key], abs=1e-9)
     assert result["mAP"] == pytest.approx(reference["mAP"], abs=1e-9)
     assert 0.05 < result["mAP"] < 0.95  # a job where matching decides something
 

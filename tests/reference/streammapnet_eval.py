@@ -224,3 +224,36 @@ def raster_evaluate(gts: dict, results: dict, cat2id: dict, canvas_shape: tuple)
         total += result_dict[category]
     result_dict["mIoU"] = total / gts_array.shape[1]
     return result_dict
+
+
+def inputs_from_frames(gt: dict, pred: dict) -> tuple[dict, dict]:
+    """mapdata's in-memory GT {sample_id: (classes, polylines)} and predictions {sample_id:
+    (classes, scores, polylines)} in the reference's shapes (gts, results), with StreamMapNet's
+    label ids; x, y only."""
+    label_of = {("divider", "ped_crossing", "boundary").index(n): i for n, i in CAT2ID.items()}
+    gts = {}
+    for token, (classes, lines) in gt.items():
+        gts[token] = {label: [] for label in CAT2ID.values()}
+        for class_id, line in zip(np.asarray(classes).tolist(), lines, strict=True):
+            gts[token][label_of[class_id]].append(np.asarray(line, np.float64)[:, :2])
+    results = {
+        token: {
+            "vectors": [np.asarray(line, np.float64)[:, :2] for line in lines],
+            "scores": [float(s) for s in scores],
+            "labels": [label_of[int(c)] for c in classes],
+        }
+        for token, (classes, scores, lines) in pred.items()
+    }
+    return gts, results
+
+
+def reference_evaluate_streammapnet(gt: dict, pred: dict, roi_size: tuple[float, float]) -> dict:
+    """`vector_evaluate` of mapdata-shaped inputs, as {"ap": {class: {"0.5": AP}}, "mAP"}."""
+    result = vector_evaluate(*inputs_from_frames(gt, pred), roi_size)
+    return {
+        "ap": {
+            name: {repr(float(t)): result[name][f"AP@{t}"] for t in thresholds_for(roi_size)}
+            for name in CAT2ID
+        },
+        "mAP": result["mAP"],
+    }
