@@ -7,10 +7,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
+from hypothesis import assume, given, settings
 
 from mapdata.cache.reader import MapCache
 from mapdata.cli.evaluate_map import main
+from mapdata.eval import evaluate
 from mapdata.eval.gt import load_gt
 from mapdata.eval.predictions import read_predictions, write_predictions
 from mapdata.eval.protocol import ProtocolError, load_protocol
@@ -22,6 +25,7 @@ from tests.reference.streammapnet_eval import (
     raster_evaluate,
     reference_evaluate_streammapnet,
 )
+from tests.test_eval_crosscheck import scenes
 
 # `evaluate_map` on the job below (write_job_cache(GTConfig()), noisy_predictions) at the commit
 # before protocols (7e09c55): the maptr protocol must keep giving these floats.
@@ -184,3 +188,22 @@ def test_raster_iou_refuses_a_merged_mask_and_options_without_it(
     assert "one merged channel" in capsys.readouterr().err
     assert main(["--gt", str(cache), "--pred", str(pred), "--raster-min-score", "0.3"]) == 2
     assert "--raster-min-score needs --raster-iou" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(scenes())
+def test_streammapnet_fast_path_equals_reference_on_random_scenes(scene: tuple[dict, dict]) -> None:
+    """The crosscheck's scenes (grid points, exact copies and offsets, CDs on the
+    thresholds), with distinct scores: StreamMapNet breaks score ties by numpy's unstable
+    argsort, an order no other implementation reproduces."""
+    gt, pred = scene
+    scores = np.concatenate([np.zeros(0), *(p[1] for p in pred.values())])
+    assume(len(np.unique(scores)) == len(scores))
+    scoring = load_protocol("streammapnet").scoring((-30.0, -15.0, 30.0, 15.0))
+    fast = evaluate(gt, pred, scoring=scoring)
+    reference = reference_evaluate_streammapnet(gt, pred, (60, 30))
+    for name, per_threshold in reference["ap"].items():
+        for key, value in per_threshold.items():
+            assert abs(fast.ap[name][float(key)] - value) <= 1e-9, (name, key)
+    assert abs(fast.mean_aps["mAP"] - reference["mAP"]) <= 1e-9
