@@ -21,11 +21,18 @@ def write_job_cache(
     frames: int = 12,
     seed: int = 0,
     nearest_train_m: Sequence[float | None] | None = None,
+    with_mask: bool = True,
 ) -> list[MapSample]:
-    """A cache of `frames` synthetic samples (masks included; scenes of 6 frames), with
-    `nearest_train_m` set by hand when given; returns the samples written."""
+    """A cache of `frames` synthetic samples (scenes of 6 frames; masks unless `with_mask` is
+    false), with `nearest_train_m` set by hand when given; returns the samples written."""
     samples = synthetic_samples(
-        frames, config, seed=seed, samples_per_scene=6, counts=(4, 2, 3), vertices=12
+        frames,
+        config,
+        seed=seed,
+        samples_per_scene=6,
+        counts=(4, 2, 3),
+        vertices=12,
+        with_mask=with_mask,
     )
     if nearest_train_m is not None:
         samples = [

@@ -184,10 +184,16 @@ def test_raster_iou_refuses_a_merged_mask_and_options_without_it(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
     cache, pred = job(tmp_path, GTConfig(merged_mask=True))
-    assert main(["--gt", str(cache), "--pred", str(pred), "--raster-iou"]) == 2
+    # Checked first: a missing predictions file is not even looked at.
+    assert main(["--gt", str(cache), "--pred", str(tmp_path / "none"), "--raster-iou"]) == 2
     assert "one merged channel" in capsys.readouterr().err
     assert main(["--gt", str(cache), "--pred", str(pred), "--raster-min-score", "0.3"]) == 2
     assert "--raster-min-score needs --raster-iou" in capsys.readouterr().err
+    samples = write_job_cache(tmp_path / "bare", GTConfig(), with_mask=False)
+    write_predictions(pred, noisy_predictions(samples))
+    assert main(["--gt", str(tmp_path / "bare"), "--pred", str(pred), "--raster-iou"]) == 2
+    err = capsys.readouterr().err
+    assert f"[{samples[0].sample_id}]: sample has no mask" in err and "Traceback" not in err
 
 
 @pytest.mark.slow

@@ -46,7 +46,7 @@ from mapdata.eval.gt import GTSelection, cache_config, read_gt, read_nearest_tra
 from mapdata.eval.leakage import DEFAULT_LEAK_DISTANCE_M, evaluate_parts, split_by_leakage
 from mapdata.eval.predictions import predictions_dims, read_predictions
 from mapdata.eval.protocol import PROTOCOLS, ProtocolError, load_protocol
-from mapdata.eval.raster_iou import raster_iou
+from mapdata.eval.raster_iou import check_per_class_masks, raster_iou
 from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
 from mapdata.types import ALL_CLASS_NAMES
 
@@ -174,8 +174,11 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     started = time.perf_counter()
     try:
+        config = cache_config(args.gt)
+        if args.raster_iou:
+            check_per_class_masks(config, args.gt)
         try:
-            scoring = load_protocol(args.protocol).scoring(cache_config(args.gt).roi)
+            scoring = load_protocol(args.protocol).scoring(config.roi)
         except ProtocolError as error:
             raise InputError(args.gt, None, f"--protocol {args.protocol}: {error}") from None
         leakage = None

@@ -53,10 +53,7 @@ def raster_iou(
         with_mask=True,
     )
     config = cache.config
-    if config.merged_mask:
-        raise InputError(
-            cache_dir, None, "the cache's masks are one merged channel: no per-class raster IoU"
-        )
+    check_per_class_masks(config, cache_dir)
     channels = [ALL_CLASS_NAMES.index(name) for name in classes]
     intersection = np.zeros(len(channels), np.int64)
     union = np.zeros(len(channels), np.int64)
@@ -73,6 +70,15 @@ def raster_iou(
         name: float(intersection[i]) / (float(union[i]) + IOU_EPSILON)
         for i, name in enumerate(classes)
     }
+
+
+def check_per_class_masks(config: GTConfig, source: str | Path) -> None:
+    """InputError when the cache's masks are one merged channel (no per-class IoU); cheap, so
+    `evaluate_map` calls it before the evaluation."""
+    if config.merged_mask:
+        raise InputError(
+            source, None, "the cache's masks are one merged channel: no per-class raster IoU"
+        )
 
 
 def prediction_mask(
