@@ -43,9 +43,14 @@ from mapdata.errors import InputError
 from mapdata.eval import evaluate
 from mapdata.eval.ap import EvalResult
 from mapdata.eval.gt import GTSelection, cache_config, read_gt, read_nearest_train
-from mapdata.eval.leakage import DEFAULT_LEAK_DISTANCE_M, evaluate_parts, split_by_leakage
+from mapdata.eval.leakage import (
+    DEFAULT_LEAK_DISTANCE_M,
+    LeakageParts,
+    evaluate_parts,
+    split_by_leakage,
+)
 from mapdata.eval.predictions import predictions_dims, read_predictions
-from mapdata.eval.protocol import PROTOCOLS, ProtocolError, load_protocol
+from mapdata.eval.protocol import PROTOCOLS, ProtocolError, Scoring, load_protocol
 from mapdata.eval.raster_iou import check_per_class_masks, raster_iou
 from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
 from mapdata.types import ALL_CLASS_NAMES
@@ -163,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"evaluate_map: --{name} must be >= 1, got {getattr(args, name)}", file=sys.stderr
             )
             return 2
-    problem = _bad_new_options(args)
+    problem = _bad_option_values(args)
     if problem:
         print(f"evaluate_map: {problem}", file=sys.stderr)
         return 2
@@ -235,33 +240,7 @@ def main(argv: list[str] | None = None) -> int:
             scoring=scoring,
         )
         document = result.to_json_dict()
-        if leakage is not None:
-
-            def evaluate_part(part_gt: dict, part_pred: dict) -> EvalResult:
-                return evaluate(
-                    part_gt,
-                    part_pred,
-                    args.thresholds,
-                    classes=classes,
-                    workers=args.workers,
-                    gt_source=str(args.gt),
-                    pred_source=str(args.pred),
-                    dims=dims,
-                    scoring=scoring,
-                )
-
-            document["by_leakage"] = evaluate_parts(
-                gt.frames, predictions, leakage, args.leak_distance, evaluate_part
-            )
-        if args.raster_iou:
-            document["raster_iou"] = raster_iou(
-                args.gt,
-                predictions,
-                classes,
-                interval=args.interval,
-                interval_scope=args.interval_scope,
-                min_score=args.raster_min_score,
-            )
+        document.update(_extra_results(args, gt, predictions, classes, dims, scoring, leakage))
     except InputError as error:
         print(f"evaluate_map: bad input: {error}", file=sys.stderr)
         return 2
@@ -282,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _bad_new_options(args: argparse.Namespace) -> str | None:
+def _bad_option_values(args: argparse.Namespace) -> str | None:
     """The problem with --leak-distance / --raster-min-score, or None."""
     if not (0.0 < args.leak_distance < float("inf")):
         return f"--leak-distance must be finite metres > 0, got {args.leak_distance}"
@@ -291,6 +270,48 @@ def _bad_new_options(args: argparse.Namespace) -> str | None:
     if args.raster_min_score is not None and not math.isfinite(args.raster_min_score):
         return f"--raster-min-score must be finite, got {args.raster_min_score}"
     return None
+
+
+def _extra_results(
+    args: argparse.Namespace,
+    gt: GTSelection,
+    predictions: dict,
+    classes: tuple[str, ...],
+    dims: int,
+    scoring: Scoring,
+    leakage: LeakageParts | None,
+) -> dict:
+    """The JSON's `"by_leakage"` (each part scored as the whole is) and `"raster_iou"`, as
+    asked for."""
+    extras: dict = {}
+    if leakage is not None:
+
+        def evaluate_part(part_gt: dict, part_pred: dict) -> EvalResult:
+            return evaluate(
+                part_gt,
+                part_pred,
+                args.thresholds,
+                classes=classes,
+                workers=args.workers,
+                gt_source=str(args.gt),
+                pred_source=str(args.pred),
+                dims=dims,
+                scoring=scoring,
+            )
+
+        extras["by_leakage"] = evaluate_parts(
+            gt.frames, predictions, leakage, args.leak_distance, evaluate_part
+        )
+    if args.raster_iou:
+        extras["raster_iou"] = raster_iou(
+            args.gt,
+            predictions,
+            classes,
+            interval=args.interval,
+            interval_scope=args.interval_scope,
+            min_score=args.raster_min_score,
+        )
+    return extras
 
 
 def _print_extras(document: dict) -> None:
