@@ -1,8 +1,9 @@
 """mapdata: training-ready vectorized HD-map ground truth for nuScenes and Argoverse 2.
 
-The core (data model, geometry, sampling, orderings, masks) imports eagerly; the cache reader
-and writer, the torch dataset and the evaluator load on first use, so `import mapdata` stays
-light.
+`permute` and `resample` import eagerly (numpy and shapely); every other public name (the data
+model, sampling, masks, the cache reader and writer, the torch dataset, the evaluator) loads on
+first use, so `import mapdata` (and with it every `mapdata.<sub>` import and every command's
+`--help`) stays light.
 """
 
 from __future__ import annotations
@@ -10,24 +11,27 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+# `permute` and `resample` name both a function and its module: imported here, so that the
+# function wins over the submodule the import system would bind to the same attribute later.
 from mapdata.permute import permute
-from mapdata.raster import rasterize
-from mapdata.resample import denormalize, normalize, resample
-from mapdata.sample import make_sample
-from mapdata.types import (
-    CLASS_NAMES,
-    PAD_VALUE,
-    CameraRecord,
-    Discard,
-    GTConfig,
-    MapClass,
-    MapInstance,
-    MapSample,
-)
+from mapdata.resample import resample
 
 __version__ = "0.1.0"
 
+# name -> the module that defines it, imported on first access (module __getattr__).
 _LAZY = {
+    "CLASS_NAMES": "mapdata.types",
+    "PAD_VALUE": "mapdata.types",
+    "CameraRecord": "mapdata.types",
+    "Discard": "mapdata.types",
+    "GTConfig": "mapdata.types",
+    "MapClass": "mapdata.types",
+    "MapInstance": "mapdata.types",
+    "MapSample": "mapdata.types",
+    "rasterize": "mapdata.raster",
+    "denormalize": "mapdata.resample",
+    "normalize": "mapdata.resample",
+    "make_sample": "mapdata.sample",
     "MapCache": "mapdata.cache.reader",
     "CacheWriter": "mapdata.cache.writer",
     "MapDataset": "mapdata.cache.torch",

@@ -1,32 +1,43 @@
-"""Dataset name → converter class, found by scanning the dataset folders of this package.
+"""Dataset name → converter class and profile, one folder of this package per dataset.
 
-Each sub-package of `mapdata.converters` (one per dataset) exports its class as `CONVERTER`,
-so a new dataset is one new folder: nothing here or in the CLIs changes.
+The dataset names are the sub-packages of `mapdata.converters`, listed without importing
+them; `get_converter(name)` imports that dataset's `converter` module only (its `CONVERTER`),
+`get_profile(name)` its `profile` module only (its `PROFILE`, no devkit). So a new dataset is
+one new folder (nothing here or in the CLIs changes), and a command pays only for the dataset
+it was asked for.
 """
 
 from __future__ import annotations
 
 import importlib
 import pkgutil
+from pathlib import Path
+from typing import TYPE_CHECKING
 
-import mapdata.converters
-from mapdata.converters.base import DatasetConverter
+if TYPE_CHECKING:
+    from mapdata.converters.base import DatasetConverter
+    from mapdata.converters.profile import DatasetProfile
 
-
-def _scan() -> dict[str, type[DatasetConverter]]:
-    found: dict[str, type[DatasetConverter]] = {}
-    packages = pkgutil.iter_modules(mapdata.converters.__path__)
-    for package in sorted(p.name for p in packages if p.ispkg):
-        cls = importlib.import_module(f"mapdata.converters.{package}").CONVERTER
-        found[cls.name] = cls
-    return found
+_PACKAGE = "mapdata.converters"
 
 
-CONVERTERS: dict[str, type[DatasetConverter]] = _scan()
+def dataset_names() -> tuple[str, ...]:
+    """The known dataset names, sorted (the dataset folders; nothing is imported)."""
+    folder = [str(Path(__file__).parent)]
+    return tuple(sorted(p.name for p in pkgutil.iter_modules(folder) if p.ispkg))
+
+
+def _module_of(name: str, module: str) -> object:
+    if name not in dataset_names():
+        raise ValueError(f"unknown dataset {name!r}; known: {list(dataset_names())}")
+    return importlib.import_module(f"{_PACKAGE}.{name}.{module}")
 
 
 def get_converter(name: str) -> type[DatasetConverter]:
     """The converter class of a dataset; ValueError lists the known names."""
-    if name not in CONVERTERS:
-        raise ValueError(f"unknown dataset {name!r}; known: {sorted(CONVERTERS)}")
-    return CONVERTERS[name]
+    return _module_of(name, "converter").CONVERTER  # type: ignore[attr-defined,no-any-return]
+
+
+def get_profile(name: str) -> DatasetProfile:
+    """The profile of a dataset (a manifest's `dataset`); ValueError lists the known names."""
+    return _module_of(name, "profile").PROFILE  # type: ignore[attr-defined,no-any-return]

@@ -5,7 +5,8 @@ unless asked); `convert_task` reads the log's map once, indexes it, picks the fr
 each frame's GT with the core's `make_sample`, all frames of the log in one batch, plus what
 an info-pickle export needs (lidar file, camera-time ego poses, prev/next frame of the log).
 Bad input raises `InputError` (that log fails, others go on); frames that cannot become
-samples are returned as counted `Discard`s.
+samples are returned as counted `Discard`s. The devkit and the GT rules are imported on first
+conversion only, so the options (`--help`) load neither.
 """
 
 from __future__ import annotations
@@ -25,13 +26,10 @@ from mapdata.converters.av2.frames import (
     read_poses,
     sensor_frames,
 )
-from mapdata.converters.av2.gt import log_instances
-from mapdata.converters.av2.index import LogIndex
-from mapdata.converters.av2.log_map import load_log_map
 from mapdata.converters.av2.logs import list_logs
+from mapdata.converters.av2.profile import PROFILE
 from mapdata.converters.base import DatasetConverter, TaskListing
 from mapdata.errors import InputError
-from mapdata.sample import make_sample
 from mapdata.types import Discard, GTConfig, MapSample
 
 
@@ -47,7 +45,7 @@ class Av2LogTask:
 class Av2Converter(DatasetConverter):
     """Argoverse 2 sensor logs: one sample per lidar sweep, or per 1/hz tick of the poses."""
 
-    name = "av2"
+    name = PROFILE.name
     default_origin = "ego"
 
     def __init__(
@@ -128,6 +126,11 @@ class Av2Converter(DatasetConverter):
 
         Frames whose sample id is in `skip_ids` (already cached) are not built again.
         """
+        from mapdata.converters.av2.gt import log_instances
+        from mapdata.converters.av2.index import LogIndex
+        from mapdata.converters.av2.log_map import load_log_map
+        from mapdata.sample import make_sample
+
         log_dir = Path(task.log_dir)
         log_map = load_log_map(log_dir)
         calibration = read_calibration(log_dir)
@@ -173,3 +176,6 @@ class Av2Converter(DatasetConverter):
             results.append((spec.timestamp_ns, sample))
         results.sort(key=lambda item: item[0])
         return [result for _, result in results]
+
+
+CONVERTER = Av2Converter

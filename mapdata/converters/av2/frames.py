@@ -14,20 +14,12 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.feather as feather
-from av2.geometry.geometry import quat_to_mat
 
+from mapdata.converters.av2.profile import PROFILE
 from mapdata.errors import InputError
 from mapdata.types import CameraRecord, Discard, DiscardReason
 
-RING_CAMERAS: tuple[str, ...] = (
-    "ring_front_center",
-    "ring_front_right",
-    "ring_front_left",
-    "ring_rear_right",
-    "ring_rear_left",
-    "ring_side_right",
-    "ring_side_left",
-)
+RING_CAMERAS: tuple[str, ...] = PROFILE.cameras
 LIDAR = "up_lidar"
 POSES_FILE = "city_SE3_egovehicle.feather"
 # Half a 10 Hz frame: a frame farther than this from any pose sits in a gap of the pose stream.
@@ -70,6 +62,8 @@ class FrameSpec:
 
 def _se3(quat_wxyz: np.ndarray, translation: np.ndarray) -> np.ndarray:
     """[N, 4, 4] rigid transforms from scalar-first quaternions and translations."""
+    from av2.geometry.geometry import quat_to_mat  # scipy: loaded by the conversion only
+
     matrices = np.zeros((len(quat_wxyz), 4, 4))
     if len(quat_wxyz):
         matrices[:, :3, :3] = quat_to_mat(quat_wxyz)

@@ -1,7 +1,8 @@
 """The nuScenes converter: one task per scene, the devkit loaded once per worker process.
 
 `list_tasks` reads only scene.json (the devkit is loaded in the workers by `worker_init`);
-`convert_task` converts one scene with `scene.convert_scene`.
+`convert_task` converts one scene with `scene.convert_scene`. The devkit and the GT rules are
+imported on first conversion only, so the options (`--help`) load neither.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from pathlib import Path
 from typing import Self
 
 from mapdata.converters.base import DatasetConverter, TaskListing
-from mapdata.converters.nuscenes.scene import DATASET, convert_scene
+from mapdata.converters.nuscenes.profile import PROFILE
 from mapdata.converters.nuscenes.tables import (
     SPLITS,
     check_dataroot,
@@ -37,7 +38,7 @@ class NuScenesTask:
 class NuScenesConverter(DatasetConverter):
     """nuScenes: samples, poses and calibrations via `NuScenes`, maps via `NuScenesMap`."""
 
-    name = DATASET
+    name = PROFILE.name
     default_origin = "lidar"
 
     def __init__(self, root: str | Path, version: str, split: str, config: GTConfig) -> None:
@@ -90,7 +91,12 @@ class NuScenesConverter(DatasetConverter):
     def convert_task(
         self, task: NuScenesTask, skip_ids: frozenset[str]
     ) -> list[MapSample | Discard]:
+        from mapdata.converters.nuscenes.scene import convert_scene
+
         nusc = load_devkit(self.root, self.version)
         return convert_scene(
             nusc, self.root, self.version, self.split, task.scene_id, self.config, skip_ids
         )
+
+
+CONVERTER = NuScenesConverter

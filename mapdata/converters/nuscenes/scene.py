@@ -17,13 +17,14 @@ import numpy as np
 from nuscenes.nuscenes import NuScenes
 
 from mapdata.converters.nuscenes.maps import load_map_index
+from mapdata.converters.nuscenes.profile import PROFILE
 from mapdata.converters.nuscenes.tables import CAMERAS, pose_matrix
 from mapdata.errors import InputError
 from mapdata.geometry import Frame
 from mapdata.sample import make_sample
 from mapdata.types import CameraRecord, Discard, DiscardReason, GTConfig, MapInstance, MapSample
 
-DATASET = "nuscenes"
+DATASET = PROFILE.name
 LIDAR = "LIDAR_TOP"
 
 

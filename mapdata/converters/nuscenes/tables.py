@@ -10,13 +10,15 @@ import contextlib
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from nuscenes.nuscenes import NuScenes
-from nuscenes.utils.splits import create_splits_scenes
 
+from mapdata.converters.nuscenes.profile import PROFILE
 from mapdata.errors import InputError
+
+if TYPE_CHECKING:  # the devkit (with scikit-learn and matplotlib) loads where it is used
+    from nuscenes.nuscenes import NuScenes
 
 SPLITS = ("train", "val", "test", "mini_train", "mini_val")
 TABLES = (
@@ -36,14 +38,7 @@ TABLES = (
 )
 
 # The six cameras of a nuScenes sample, in the baseline's (and the info pickle's) order.
-CAMERAS = (
-    "CAM_FRONT",
-    "CAM_FRONT_RIGHT",
-    "CAM_FRONT_LEFT",
-    "CAM_BACK",
-    "CAM_BACK_LEFT",
-    "CAM_BACK_RIGHT",
-)
+CAMERAS = PROFILE.cameras
 
 
 def check_dataroot(root: str | Path, version: str) -> Path:
@@ -71,6 +66,8 @@ def split_scene_names(split: str, version: str) -> list[str]:
     expected = {"train": "trainval", "val": "trainval", "test": "test"}.get(split, "mini")
     if not version.endswith(expected):
         raise ValueError(f"split {split!r} needs a *-{expected} version, got {version!r}")
+    from nuscenes.utils.splits import create_splits_scenes
+
     return list(create_splits_scenes()[split])
 
 
@@ -107,6 +104,8 @@ def load_devkit(root: str, version: str) -> NuScenes:
     pointing at a missing token, a log without a map record) raise InputError naming the table;
     the failure is remembered, not retried per task.
     """
+    from nuscenes.nuscenes import NuScenes
+
     key = (str(root), version)
     if key not in _DEVKITS:
         table_root = check_dataroot(root, version)
