@@ -143,3 +143,37 @@ def test_ctrl_c_while_an_outcome_is_written_waits_for_it_to_complete() -> None:
     assert sink.completed == ["a/000", "a/002", "a/003"] == [s.sample_id for s in sink.samples]
     assert caught.value.summary.written == 3
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+
+
+def test_summary_reports_start_up_and_conversion_apart() -> None:
+    from mapdata.run import ConversionSummary
+
+    summary = ConversionSummary(written=10, tasks=1, seconds=5.0)
+    summary.startup_seconds, summary.conversion_seconds = 4.0, 0.5
+    line = summary.line()
+    assert "4.5 s (start-up 4.0 s, conversion 0.5 s)" in line
+    assert line.endswith(", 20.0 samples/s")  # the loop's rate, not 10 / 5.0 = 2.0
+
+
+@dataclass(frozen=True)
+class SlowStartConverter(FakeConverter):
+    """A converter whose worker_init takes 0.3 s, as loading a devkit does."""
+
+    def worker_init(self) -> None:
+        import time
+
+        time.sleep(0.3)
+
+
+def test_worker_start_up_counts_as_start_up_not_conversion() -> None:
+    import time
+
+    started = time.time()
+    summary = run_conversion(
+        [FakeTask("a", 4)], SlowStartConverter(), ListSink(), RunOptions(started=started)
+    )
+    assert summary.startup_seconds is not None and summary.conversion_seconds is not None
+    assert summary.startup_seconds >= 0.3  # the sleep is before the first task starts
+    assert summary.startup_seconds + summary.conversion_seconds <= time.time() - started
+    rate = summary.written / summary.conversion_seconds
+    assert summary.line().endswith(f", {rate:.1f} samples/s")

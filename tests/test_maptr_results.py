@@ -16,6 +16,7 @@ from mapdata.cli.evaluate_map import main as evaluate_main
 from mapdata.cli.import_maptr_results import main as import_main
 from mapdata.compat import MapTRInstanceLines
 from mapdata.compat.maptr_results import gt_frame_from_maptr, sample_id_of_token
+from mapdata.converters.registry import get_profile
 from mapdata.eval.predictions import read_predictions
 from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.types import ALL_CLASS_NAMES, CLASS_NAMES, GTConfig, MapClass
@@ -87,7 +88,8 @@ def test_gt_round_trip_scores_map_1(
     argv = ["--gt", str(gt_dir), "--pred", str(pred), "--json", str(out_json)]
     assert evaluate_main(argv) == 0
     ap = json.loads(out_json.read_text())
-    assert ap["mAP_1"] == 1.0 and ap["mAP_2"] == 1.0 and ap["num_samples"] == len(cache)
+    scored = MapCache(gt_dir, interval=get_profile(dataset).eval_interval)  # the protocol's
+    assert ap["mAP_1"] == 1.0 and ap["mAP_2"] == 1.0 and ap["num_samples"] == len(scored)
 
 
 def test_axes_and_tokens_hand_examples() -> None:

@@ -9,15 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Protocol
 
-from mapdata.cache.writer import CacheWriter
-from mapdata.run import (
-    ConversionInterrupted,
-    ConversionSummary,
-    RunOptions,
-    Task,
-    TaskConverter,
-    run_conversion,
-)
+from mapdata.run.types import ConversionSummary, RunOptions, Task, TaskConverter
 from mapdata.types import CLASS_SETS, MAX_THICKNESS, GTConfig
 
 
@@ -49,6 +41,14 @@ def parse_roi(text: str) -> tuple[float, float, float, float]:
     return values  # type: ignore[return-value]
 
 
+def format_roi(roi: tuple[float, float, float, float]) -> str:
+    """An ROI as --roi takes it: `60x30` when centred on the origin, else its four bounds."""
+    x_min, y_min, x_max, y_max = roi
+    if x_min == -x_max and y_min == -y_max:
+        return f"{x_max * 2:g}x{y_max * 2:g}"
+    return ",".join(f"{value:g}" for value in roi)
+
+
 def parse_classes(text: str) -> tuple[str, ...]:
     """A comma-separated class list, e.g. `divider,ped_crossing,boundary,centerline`."""
     names = tuple(name.strip() for name in text.split(",") if name.strip())
@@ -63,16 +63,25 @@ def add_conversion_options(parser: argparse.ArgumentParser, default_origin: str)
     defaults = GTConfig()
     group = parser.add_argument_group("ground truth")
     group.add_argument(
-        "--num-points", type=int, default=defaults.num_points, help="default: %(default)s"
+        "--num-points",
+        type=int,
+        default=defaults.num_points,
+        help="points per instance (default: %(default)s)",
     )
     group.add_argument(
         "--roi",
         type=parse_roi,
         default=defaults.roi,
         help="LENGTHxWIDTH centred on the origin (60x30) or x_min,y_min,x_max,y_max "
-        "(default: %(default)s)",
+        f"(default: {format_roi(defaults.roi)})",
     )
-    group.add_argument("--origin", choices=["ego", "lidar"], default=default_origin)
+    group.add_argument(
+        "--origin",
+        choices=["ego", "lidar"],
+        default=default_origin,
+        help="GT frame: the ego vehicle or the top lidar, x forward, y left (default: %(default)s, "
+        "the MapTR baseline's frame for this dataset)",
+    )
     group.add_argument(
         "--resolution", type=float, default=defaults.resolution, help="m/px (default: %(default)s)"
     )
@@ -82,8 +91,17 @@ def add_conversion_options(parser: argparse.ArgumentParser, default_origin: str)
         default=defaults.thickness,
         help=f"mask line width, 1..{MAX_THICKNESS} px (default: %(default)s)",
     )
-    group.add_argument("--fill-ped-crossing", action="store_true")
-    group.add_argument("--merged-mask", action="store_true", help="one merged mask channel")
+    group.add_argument(
+        "--fill-ped-crossing",
+        action="store_true",
+        help="fill pedestrian crossings in the BEV mask instead of drawing their outline "
+        "(default: off, outlines)",
+    )
+    group.add_argument(
+        "--merged-mask",
+        action="store_true",
+        help="one merged mask channel instead of one per class (default: off)",
+    )
     group.add_argument(
         "--classes",
         type=parse_classes,
@@ -93,16 +111,33 @@ def add_conversion_options(parser: argparse.ArgumentParser, default_origin: str)
     )
     run = parser.add_argument_group("run")
     run.add_argument(
-        "--workers", type=int, default=os.cpu_count() or 1, help="default: %(default)s"
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="worker processes (default: %(default)s, the CPU count)",
     )
-    run.add_argument("--limit", type=int, default=None, help="stop after N new samples")
-    run.add_argument("--overwrite", action="store_true", help="replace a cache of another config")
+    run.add_argument(
+        "--limit", type=int, default=None, help="stop after N new samples (default: no limit)"
+    )
+    run.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a cache of another config (default: off, such a cache is refused)",
+    )
     run.add_argument(
         "--shard-size", type=int, default=2000, help="samples per Parquet shard (default: 2000)"
     )
-    run.add_argument("--executor", choices=["local", "ray"], default="local")
     run.add_argument(
-        "--ray-address", default=None, help="Ray cluster address (with --executor ray)"
+        "--executor",
+        choices=["local", "ray"],
+        default="local",
+        help="local: a pool of --workers processes; ray: one Ray task per scene or log "
+        "(docs/ray.md) (default: %(default)s)",
+    )
+    run.add_argument(
+        "--ray-address",
+        default=None,
+        help="Ray cluster address, with --executor ray (default: start a local Ray)",
     )
 
 
@@ -152,14 +187,15 @@ def validate_conversion_args(args: argparse.Namespace) -> str | None:
     return _out_problem(Path(args.out))
 
 
-def run_options(args: argparse.Namespace, desc: str) -> RunOptions:
-    """The RunOptions of parsed shared options."""
+def run_options(args: argparse.Namespace, desc: str, started: float | None = None) -> RunOptions:
+    """The RunOptions of parsed shared options; `started` begins the summary's start-up."""
     return RunOptions(
         workers=args.workers,
         limit=args.limit,
         desc=desc,
         executor=args.executor,
         ray_address=args.ray_address,
+        started=started,
     )
 
 
@@ -170,13 +206,18 @@ def convert_to_cache(
     tasks: Sequence[Task],
     *,
     desc: str | None = None,
+    started: float | None = None,
 ) -> ConversionSummary:
     """Run a converter's tasks into the cache the shared options describe (out, split,
     overwrite, shard size, workers, limit, executor); InputError for a refused cache.
 
+    `started` (time.time()) is where the summary's start-up begins (default: this call).
     Ctrl-C returns the partial summary (`interrupted`, exit code 130) after the workers have
     stopped and the samples converted so far are saved: a rerun resumes from there.
     """
+    from mapdata.cache.writer import CacheWriter
+    from mapdata.run.runner import ConversionInterrupted, run_conversion
+
     with CacheWriter(
         args.out,
         config,
@@ -187,7 +228,7 @@ def convert_to_cache(
         versions=converter.versions(),
         source_options=converter.source_options(),
     ) as writer:
-        options = run_options(args, desc or f"{converter.name} {args.split}")
+        options = run_options(args, desc or f"{converter.name} {args.split}", started)
         try:
             return run_conversion(tasks, converter, writer, options)
         except ConversionInterrupted as interrupt:

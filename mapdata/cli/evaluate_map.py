@@ -28,6 +28,7 @@ from mapdata.errors import InputError
 from mapdata.eval import DEFAULT_THRESHOLDS, evaluate
 from mapdata.eval.gt import read_gt
 from mapdata.eval.predictions import read_predictions
+from mapdata.eval.protocol import frame_selection
 from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
 from mapdata.types import ALL_CLASS_NAMES
 
@@ -68,13 +69,16 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_THRESHOLDS,
         help="AP columns in metres (default 0.2,0.5,1.0,1.5); mAP_1/mAP_2 use their own sets",
     )
-    parser.add_argument("--json", type=Path, default=None, help="write the result JSON here")
+    parser.add_argument(
+        "--json", type=Path, default=None, help="write the result JSON here (default: none)"
+    )
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     parser.add_argument(
         "--interval",
         type=int,
-        default=1,
-        help="evaluate every k-th frame (the AV2 baseline validates on 4); default 1",
+        default=None,
+        help="evaluate every k-th frame; default: the GT cache's dataset protocol (av2 every "
+        "4th of the split sorted by time, nuscenes every frame), as train_mapgr validates",
     )
     parser.add_argument(
         "--interval-scope",
@@ -96,13 +100,16 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     for name in ("workers", "interval"):
-        if getattr(args, name) < 1:
+        if getattr(args, name) is not None and getattr(args, name) < 1:
             print(
                 f"evaluate_map: --{name} must be >= 1, got {getattr(args, name)}", file=sys.stderr
             )
             return 2
     started = time.perf_counter()
     try:
+        frames = frame_selection(args.gt, args.interval)
+        args.interval = frames.interval
+        print(f"evaluate_map: {frames.line}", file=sys.stderr)
         gt = read_gt(args.gt, interval=args.interval, interval_scope=args.interval_scope)
         aligned = align_predictions(gt, read_predictions(args.pred), str(args.gt), str(args.pred))
         classes = _scored_classes(args.classes, gt.classes, str(args.gt))

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mapdata.compat.maptr_export import export_maptr
 from mapdata.errors import InputError
 
 PROG = "export_maptr"
@@ -41,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from mapdata.compat.maptr_export import export_maptr  # after parsing: --help stays light
+
     try:
         summary = export_maptr(args.cache, args.root, args.out, progress=not args.no_progress)
     except InputError as error:

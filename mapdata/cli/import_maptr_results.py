@@ -17,9 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from mapdata.compat.maptr_results import import_maptr_results
 from mapdata.errors import InputError
-from mapdata.eval.predictions import write_predictions
 
 PROG = "import_maptr_results"
 
@@ -42,6 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from mapdata.compat.maptr_results import import_maptr_results  # after parsing: light --help
+    from mapdata.eval.predictions import write_predictions
+
     started = time.perf_counter()
     try:
         imported = import_maptr_results(

@@ -29,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--verify",
         action="store_true",
-        help="recompute every shard's sha256 and row count and decode every page",
+        help="recompute every shard's sha256 and row count and decode every page (default: off)",
     )
     return parser
 

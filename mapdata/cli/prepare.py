@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from mapdata.cli.common import (
@@ -32,13 +33,16 @@ def build_parser(dataset: str) -> argparse.ArgumentParser:
         description=f"{dataset} -> vectorized map GT cache.",
     )
     converter.add_arguments(parser)
-    parser.add_argument("--out", required=True, type=Path, help="cache directory")
+    parser.add_argument("--out", required=True, type=Path, help="cache directory (required)")
     add_conversion_options(parser, default_origin=converter.default_origin)
     return parser
 
 
-def main(dataset: str, argv: list[str] | None = None) -> int:
-    """Convert one split of `dataset` into the cache at --out; the exit code."""
+def main(dataset: str, argv: list[str] | None = None, started: float | None = None) -> int:
+    """Convert one split of `dataset` into the cache at --out; the exit code. The summary's
+    start-up counts from `started` (time.time(); a console script: its process start),
+    by default from this call."""
+    started = time.time() if started is None else started
     parser = build_parser(dataset)
     args = parser.parse_args(argv)
     prog = parser.prog
@@ -63,7 +67,7 @@ def main(dataset: str, argv: list[str] | None = None) -> int:
         return fail(f"bad input: {error}")
     try:
         summary = convert_to_cache(
-            args, config, converter, listing.tasks, desc=f"{prog} {args.split}"
+            args, config, converter, listing.tasks, desc=f"{prog} {args.split}", started=started
         )
     except InputError as error:  # a cache of another config, say
         return fail(f"bad input: {error}")

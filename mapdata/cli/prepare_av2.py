@@ -19,6 +19,7 @@ import argparse
 import sys
 
 from mapdata.cli import prepare
+from mapdata.run.clock import process_started
 
 DATASET = "av2"
 
@@ -32,7 +33,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run() -> None:
-    sys.exit(main())
+    """The console script: the summary's start-up counts from the process start."""
+    sys.exit(prepare.main(DATASET, started=process_started()))
 
 
 if __name__ == "__main__":

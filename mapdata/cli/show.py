@@ -19,12 +19,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("cache", type=Path, metavar="DIR", help="a cache directory")
     which = parser.add_mutually_exclusive_group()
-    which.add_argument("--sample", metavar="ID", help="sample id")
+    which.add_argument("--sample", metavar="ID", help="sample id (default: the --index row)")
     which.add_argument("--index", type=int, metavar="I", help="row index (default 0)")
     parser.add_argument(
         "--out", type=Path, metavar="PNG", help="output file (default: ./<sample-id>.png)"
     )
-    parser.add_argument("--pred", type=Path, metavar="FILE", help="a predictions Parquet file")
+    parser.add_argument(
+        "--pred",
+        type=Path,
+        metavar="FILE",
+        help="a predictions Parquet file (default: none, GT only)",
+    )
     parser.add_argument(
         "--score-threshold",
         type=float,
@@ -38,7 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_SCALE,
         help=f"image pixels per raster pixel (default {DEFAULT_SCALE})",
     )
-    parser.add_argument("--no-mask", action="store_true", help="leave out the mask tint")
+    parser.add_argument(
+        "--no-mask", action="store_true", help="leave out the mask tint (default: off)"
+    )
     return parser
 
 

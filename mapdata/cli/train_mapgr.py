@@ -15,11 +15,10 @@ from typing import Any
 
 from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import MapDataError
+from mapdata.eval.protocol import frame_selection
 from mapdata.mapgr.config import ModelConfig
-from mapdata.mapgr.data import PROTOCOL_INTERVALS
-from mapdata.mapgr.degrade import DegradeConfig
 from mapdata.mapgr.presets import PRESETS, Preset
-from mapdata.mapgr.train import TrainConfig, TrainingFailed, ValidationFailed, train
+from mapdata.mapgr.run_config import DegradeConfig, TrainConfig
 from mapdata.types import ORDERINGS
 
 DEFAULT_PRESET = "paper"
@@ -50,9 +49,8 @@ def _parser() -> argparse.ArgumentParser:
     add(
         "--val-interval",
         type=int,
-        help="validate on every k-th frame (default: the validation dataset's protocol: "
-        + ", ".join(f"{name} {k}" for name, k in PROTOCOL_INTERVALS.items())
-        + ", otherwise 1)",
+        help="validate on every k-th frame (default: the validation cache's dataset protocol: "
+        "av2 every 4th of the split sorted by time, nuscenes every frame, as evaluate_map)",
     )
     add(
         "--val-interval-scope",
@@ -185,6 +183,14 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         print(f"train_mapgr: {error}", file=sys.stderr)
         return 2
+    if config.val_data and config.val_interval is None:
+        try:  # the same default as evaluate_map's, said at start; train() reports a bad cache
+            frames = frame_selection(config.val_data, None)
+        except MapDataError:
+            pass
+        else:
+            print(f"train_mapgr: validation: {frames.line}", file=sys.stderr)
+            config = replace(config, val_interval=frames.interval)
     model: ModelConfig = config.model
     print(
         f"train_mapgr: preset {args.preset}: {model.embed_dims}-d, {model.num_queries} queries, "
@@ -192,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
         f"lr {config.lr:g}",
         file=sys.stderr,
     )
+    from mapdata.mapgr.train import TrainingFailed, ValidationFailed, train  # loads torch
+
     try:
         result = train(config, resume=args.resume, overwrite=args.overwrite)
     except (MapDataError, ValueError) as error:

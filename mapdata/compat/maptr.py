@@ -14,13 +14,18 @@ at random (GT_SPEC's FIX).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-import torch
 
+from mapdata.converters.profile import DatasetProfile
+from mapdata.converters.registry import dataset_names, get_profile
 from mapdata.permute import permute
 from mapdata.types import ORDERINGS, PAD_VALUE, GTConfig, MapClass, MapSample
+
+if TYPE_CHECKING:  # torch loads in `maptr_targets` only: the export and the layout need none
+    import torch
 
 # MapTRv2's thickness of the auxiliary BEV mask lines (VectorizedLocalMap's default).
 MAPTR_MASK_THICKNESS = 3
@@ -39,6 +44,10 @@ class MapTRLayout:
     canvas_size: tuple[int, int]
 
     @property
+    def profile(self) -> DatasetProfile:
+        return get_profile(self.dataset)
+
+    @property
     def patch_size(self) -> tuple[float, float]:
         """(patch_h, patch_w) = (y extent, x extent) in MapTR's axes, as the baseline names it."""
         x_min, y_min, x_max, y_max = self.pc_range
@@ -46,11 +55,8 @@ class MapTRLayout:
 
     def from_gt_frame(self, xy: np.ndarray) -> np.ndarray:
         """Our GT frame (x forward, y left) to MapTR's axes: nuScenes (x right, y forward) is
-        (-y, x); AV2 keeps (x forward, y left)."""
-        xy = np.asarray(xy)
-        if self.dataset == "nuscenes":
-            return np.stack([-xy[..., 1], xy[..., 0]], axis=-1)
-        return xy[..., :2].copy()
+        (-y, x); AV2 keeps (x forward, y left) (the dataset profile's `maptr_axes`)."""
+        return self.profile.to_maptr_axes(xy)
 
 
 def maptr_layout(dataset: str, config: GTConfig) -> MapTRLayout:
@@ -61,12 +67,13 @@ def maptr_layout(dataset: str, config: GTConfig) -> MapTRLayout:
         raise ValueError(f"MapTR's patch is centred on the origin; ROI {config.roi} is not")
     height = round((x_max - x_min) / config.resolution)
     width = round((y_max - y_min) / config.resolution)
-    name = dataset.lower()
-    if "nuscenes" in name:
-        return MapTRLayout("nuscenes", (-y_max, -x_max, y_max, x_max), (height, width))
-    if name in ("av2", "argoverse2") or "argoverse" in name:
-        return MapTRLayout("av2", (-x_max, -y_max, x_max, y_max), (width, height))
-    raise ValueError(f"no MapTRv2 layout for dataset {dataset!r} (nuscenes or av2)")
+    if dataset not in dataset_names():
+        raise ValueError(
+            f"no MapTRv2 layout for dataset {dataset!r} ({' or '.join(dataset_names())})"
+        )
+    if get_profile(dataset).maptr_axes == "right_forward":  # MapTR x = our -y
+        return MapTRLayout(dataset, (-y_max, -x_max, y_max, x_max), (height, width))
+    return MapTRLayout(dataset, (-x_max, -y_max, x_max, y_max), (width, height))
 
 
 @dataclass(frozen=True)
@@ -109,6 +116,8 @@ def maptr_targets(
     ordering; "full", the baseline's v4, gives P = 2 (num_points - 1) and both directions).
     The mask is one channel of every instance, centerlines included (the baseline's
     one-class `aux_seg` mask draws every kept instance)."""
+    import torch
+
     if ordering not in ORDERINGS:
         raise ValueError(f"ordering must be one of {ORDERINGS}, got {ordering!r}")
     layout = maptr_layout(dataset or sample.dataset, config)

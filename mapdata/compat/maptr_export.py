@@ -26,14 +26,13 @@ import numpy as np
 
 from mapdata.cache import MapCache
 from mapdata.compat.maptr import maptr_layout
-from mapdata.compat.maptr_export_av2 import AV2_CAMERAS, av2_samples
-from mapdata.compat.maptr_export_nuscenes import NUSCENES_CAMERAS, nuscenes_infos
+from mapdata.compat.maptr_export_av2 import av2_samples
+from mapdata.compat.maptr_export_nuscenes import nuscenes_infos
 from mapdata.compat.maptr_export_pickle import dump_portable
 from mapdata.compat.maptr_export_table import ExportTable, read_export_table
+from mapdata.converters.profile import DatasetProfile
+from mapdata.converters.registry import dataset_names, get_profile
 from mapdata.errors import InputError
-
-# The GT frame origin of the baseline's annotation per dataset.
-BASELINE_ORIGIN = {"nuscenes": "lidar", "av2": "ego"}
 
 
 @dataclass(frozen=True)
@@ -50,15 +49,15 @@ class ExportSummary:
 
 
 def maptr_annotations(
-    table: ExportTable, class_names: tuple[str, ...], dataset: str
+    table: ExportTable, class_names: tuple[str, ...], profile: DatasetProfile
 ) -> list[dict[str, list[np.ndarray]]]:
-    """Per sample {class name: [float64 [K, D] vertices in MapTR's axes]}: nuScenes (x right,
-    y forward) = (-y, x), D = 2; AV2 our (x, y, z), D = 3. Every class name is a key."""
+    """Per sample {class name: [float64 [K, D] vertices in MapTR's axes]} (the profile's axes
+    and `maptr_dims`): nuScenes (x right, y forward) = (-y, x), D = 2; AV2 our (x, y, z),
+    D = 3. Every class name is a key."""
     vertices = table.vertices.astype(np.float64)
-    if dataset == "nuscenes":
-        coords = np.stack([-vertices[:, 1], vertices[:, 0]], axis=1)
-    else:
-        coords = np.ascontiguousarray(vertices)
+    coords = profile.to_maptr_axes(vertices)
+    if profile.maptr_dims == 3 and vertices.shape[1] > 2:
+        coords = np.column_stack([coords, vertices[:, 2]])
     lines = [coords[a:b] for a, b in itertools.pairwise(table.vertex_start.tolist())]
     classes = table.instance_class.tolist()
     if classes and max(classes) >= len(class_names):
@@ -74,13 +73,15 @@ def maptr_annotations(
     return annotations
 
 
-def _dataset_kind(cache: MapCache) -> str:
+def _dataset_profile(cache: MapCache) -> DatasetProfile:
     dataset = cache.manifest["dataset"]
-    if dataset not in BASELINE_ORIGIN:
+    if dataset not in dataset_names():
+        known = " or ".join(dataset_names())
         raise InputError(
-            cache.path, None, f"no MapTR info pickle for dataset {dataset!r} (nuscenes or av2)"
+            cache.path, None, f"no MapTR info pickle for dataset {dataset!r} ({known})"
         )
-    origin = BASELINE_ORIGIN[dataset]
+    profile = get_profile(dataset)
+    origin = profile.baseline_origin
     if cache.config.origin != origin:
         raise InputError(
             cache.path,
@@ -92,7 +93,7 @@ def _dataset_kind(cache: MapCache) -> str:
         maptr_layout(dataset, cache.config)
     except ValueError as error:
         raise InputError(cache.path, None, str(error)) from error
-    return dataset
+    return profile
 
 
 def build_maptr_infos(
@@ -100,8 +101,8 @@ def build_maptr_infos(
 ) -> tuple[dict[str, Any], ExportTable]:
     """The pickle's object for the cache's split (paths joined under `root` as given), and
     the table it was built from."""
-    dataset = _dataset_kind(cache)
-    if dataset == "nuscenes":
+    profile = _dataset_profile(cache)
+    if profile.name == "nuscenes":  # the two pickle layouts are the baseline's, one per dataset
         options = cache.manifest.get("source_options") or {}
         if "version" not in options:
             raise InputError(
@@ -110,14 +111,14 @@ def build_maptr_infos(
                 "the manifest records no nuScenes version (source_options.version), which "
                 "the pickle's metadata needs; rebuild the cache with this mapdata",
             )
-        table = read_export_table(cache, NUSCENES_CAMERAS, nuscenes=True)
-        annotations = maptr_annotations(table, cache.config.classes, dataset)
+        table = read_export_table(cache, profile.cameras, nuscenes=True)
+        annotations = maptr_annotations(table, cache.config.classes, profile)
         return (
             nuscenes_infos(table, annotations, root, str(options["version"]), progress=progress),
             table,
         )
-    table = read_export_table(cache, AV2_CAMERAS, nuscenes=False)
-    annotations = maptr_annotations(table, cache.config.classes, dataset)
+    table = read_export_table(cache, profile.cameras, nuscenes=False)
+    annotations = maptr_annotations(table, cache.config.classes, profile)
     return av2_samples(table, annotations, root, progress=progress), table
 
 

@@ -19,17 +19,10 @@ from tqdm import tqdm
 
 from mapdata.compat.maptr_export_poses import rigid_inverse
 from mapdata.compat.maptr_export_table import ExportTable
+from mapdata.converters.registry import get_profile
 
 # The baseline's CAM_NAMES, in its order (the order the model sees the images in).
-AV2_CAMERAS = (
-    "ring_front_center",
-    "ring_front_right",
-    "ring_front_left",
-    "ring_rear_right",
-    "ring_rear_left",
-    "ring_side_right",
-    "ring_side_left",
-)
+AV2_CAMERAS = get_profile("av2").cameras
 
 
 def av2_samples(

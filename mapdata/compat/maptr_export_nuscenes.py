@@ -20,16 +20,10 @@ from tqdm import tqdm
 
 from mapdata.compat.maptr_export_poses import quaternions_wxyz, rigid_inverse
 from mapdata.compat.maptr_export_table import ExportTable
+from mapdata.converters.registry import get_profile
 
 # The baseline's camera_types, in its order (the order the model sees the images in).
-NUSCENES_CAMERAS = (
-    "CAM_FRONT",
-    "CAM_FRONT_RIGHT",
-    "CAM_FRONT_LEFT",
-    "CAM_BACK",
-    "CAM_BACK_LEFT",
-    "CAM_BACK_RIGHT",
-)
+NUSCENES_CAMERAS = get_profile("nuscenes").cameras
 CAN_BUS_SIZE = 18
 
 

@@ -97,12 +97,11 @@ class MapTRInstanceLines:
         layout = maptr_layout(dataset or sample.dataset, config)
         order = np.argsort(sample.instance_class, kind="stable")
         lines = []
+        with_z = layout.profile.maptr_dims == 3
         for row in order:
             vertices = np.asarray(sample.instance_polyline[row], dtype=np.float64)
             xy = layout.from_gt_frame(vertices)
-            lines.append(
-                LineString(np.column_stack([xy, vertices[:, 2]]) if layout.dataset == "av2" else xy)
-            )
+            lines.append(LineString(np.column_stack([xy, vertices[:, 2]]) if with_z else xy))
         return cls(
             lines,
             [int(label) for label in sample.instance_class[order]],

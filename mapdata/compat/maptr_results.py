@@ -25,6 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mapdata.cache.reader import MapCache
+from mapdata.converters.registry import dataset_names, get_profile
 from mapdata.errors import InputError
 from mapdata.eval.evaluator import PredFrame
 from mapdata.types import ALL_CLASS_NAMES
@@ -52,20 +53,13 @@ class ImportedResults:
 
 def gt_frame_from_maptr(dataset: str, points: np.ndarray) -> np.ndarray:
     """[K, >= 2] MapTR-axes points -> [K, 2] in our GT frame (x forward, y left): nuScenes
-    (x right, y forward) = (-y, x) inverted; AV2 shares our axes."""
-    if dataset == "nuscenes":
-        return np.stack([points[:, 1], -points[:, 0]], axis=1)
-    return points[:, :2].copy()
+    (x right, y forward) = (-y, x) inverted; AV2 shares our axes (the profile's `maptr_axes`)."""
+    return get_profile(dataset).from_maptr_axes(points)
 
 
 def sample_id_of_token(dataset: str, token: str) -> str:
     """The cache's sample id of a MapTR sample token (AV2: `log_` + `ts` -> `log/ts`)."""
-    if dataset != "av2":
-        return token
-    log_id, _, timestamp = token.rpartition("_")
-    if not log_id or not timestamp.isdigit():
-        raise ValueError(f"AV2 token {token!r} is not '{{log_id}}_{{timestamp_ns}}'")
-    return f"{log_id}/{timestamp}"
+    return get_profile(dataset).sample_id_of_token(token)
 
 
 def import_maptr_results(
@@ -118,13 +112,12 @@ def import_maptr_results(
 
 
 def _layout_dataset(name: str, gt_dir: str) -> str:
-    lowered = name.lower()
-    if "nuscenes" in lowered:
-        return "nuscenes"
-    if "av2" in lowered or "argoverse" in lowered:
-        return "av2"
+    if name in dataset_names():
+        return name
     raise InputError(
-        Path(gt_dir) / "manifest.json", None, f"dataset {name!r}: want nuscenes or av2"
+        Path(gt_dir) / "manifest.json",
+        None,
+        f"dataset {name!r}: want {' or '.join(dataset_names())}",
     )
 
 

@@ -38,6 +38,11 @@ def get_converter(name: str) -> type[DatasetConverter]:
     return _module_of(name, "converter").CONVERTER  # type: ignore[attr-defined,no-any-return]
 
 
+def find_profile(name: str) -> DatasetProfile | None:
+    """The profile of a dataset, or None for a name no folder has (a test's "synthetic")."""
+    return get_profile(name) if name in dataset_names() else None
+
+
 def get_profile(name: str) -> DatasetProfile:
     """The profile of a dataset (a manifest's `dataset`); ValueError lists the known names."""
     return _module_of(name, "profile").PROFILE  # type: ignore[attr-defined,no-any-return]

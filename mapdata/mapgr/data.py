@@ -17,15 +17,6 @@ from mapdata.eval import load_gt
 from mapdata.eval.evaluator import GTFrame
 from mapdata.types import GTConfig, MapSample
 
-# Frame selection of each dataset's validation protocol: MapTRv2 validates AV2 on every 4th
-# frame of the split sorted by timestamp, nuScenes on every key frame.
-PROTOCOL_INTERVALS = {"av2": 4}
-
-
-def protocol_interval(dataset: str) -> int:
-    """The validation interval of `dataset`'s protocol (1 where it takes every frame)."""
-    return PROTOCOL_INTERVALS.get(dataset, 1)
-
 
 class CacheData:
     """Samples of one cache directory, batched as `collate_samples` does.

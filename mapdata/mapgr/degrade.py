@@ -9,30 +9,11 @@ same seed gives the same degradation on any device).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import Any
 
 import torch
 import torch.nn.functional as F
 
-
-@dataclass(frozen=True)
-class DegradeConfig:
-    """Strength of each degradation; `DegradeConfig.none()` passes the mask through."""
-
-    instance_dropout: float = 0.15
-    pixel_dropout: float = 0.1
-    jitter_metres: float = 0.3
-    jitter_degrees: float = 1.0
-    blur_sigma_px: float = 0.8
-    noise_std: float = 0.1
-
-    @classmethod
-    def none(cls) -> DegradeConfig:
-        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+from mapdata.mapgr.run_config import DegradeConfig
 
 
 def degrade_masks(

@@ -12,7 +12,7 @@ import json
 import math
 import statistics
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,8 +21,8 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import InputError
+from mapdata.eval.protocol import protocol_interval
 from mapdata.mapgr.bev import DEGRADED_MASK_KEY
 from mapdata.mapgr.checkpoint import (
     CHECKPOINT_NAME,
@@ -34,8 +34,7 @@ from mapdata.mapgr.checkpoint import (
     save_checkpoint,
     write_json,
 )
-from mapdata.mapgr.config import LossConfig, ModelConfig
-from mapdata.mapgr.data import CacheData, protocol_interval
+from mapdata.mapgr.data import CacheData
 from mapdata.mapgr.degrade import DegradeConfig, degrade_masks
 from mapdata.mapgr.distributed import (
     autocast,
@@ -47,79 +46,14 @@ from mapdata.mapgr.distributed import (
 from mapdata.mapgr.losses import mapgr_loss
 from mapdata.mapgr.model import MapGR, MapGROutput, build_model, count_parameters
 from mapdata.mapgr.predict import SamplePrediction, decode_predictions
+from mapdata.mapgr.run_config import TrainConfig
 from mapdata.mapgr.sampler import StepSampler
 from mapdata.mapgr.schedule import WarmupCosine
 from mapdata.mapgr.validate import evaluate_predictions, save_predictions
-from mapdata.types import ORDERINGS
 
 __all__ = ["CHECKPOINT_NAME", "METRICS_NAME", "TrainConfig", "TrainResult", "train"]
 # Seed-stream tags of the degradation generator (training steps vs validation batches).
 _TRAIN_STREAM, _VAL_STREAM = 0, 1
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """One training run; `model`, `loss` and `degrade` travel into the checkpoint."""
-
-    data: str
-    out: str
-    val_data: str | None = None
-    val_interval: int | None = None  # None: the validation dataset's protocol
-    val_interval_scope: str = "split"
-    ordering: str = "maptr_v2"
-    steps: int = 1000
-    batch_size: int = 4
-    lr: float = 6e-4
-    weight_decay: float = 0.01
-    warmup_steps: int = 50
-    min_lr_ratio: float = 1e-3
-    grad_clip: float = 35.0
-    seed: int = 0
-    val_every: int = 0
-    checkpoint_every: int = 0
-    log_every: int = 10
-    device: str = "cpu"
-    threads: int = 0
-    amp: bool = False
-    stop_at: int = 0
-    max_predictions: int = 50
-    progress: bool = True
-    model: ModelConfig = field(default_factory=ModelConfig)
-    loss: LossConfig = field(default_factory=LossConfig)
-    degrade: DegradeConfig = field(default_factory=DegradeConfig)
-
-    def __post_init__(self) -> None:
-        at_least = {
-            "steps": 1,
-            "batch_size": 1,
-            "log_every": 1,
-            "max_predictions": 1,
-            "warmup_steps": 0,
-            "val_every": 0,
-            "checkpoint_every": 0,
-            "threads": 0,
-            "stop_at": 0,
-        }
-        for name, minimum in at_least.items():
-            if getattr(self, name) < minimum:
-                raise ValueError(f"--{name.replace('_', '-')} must be >= {minimum}")
-        if self.val_interval is not None and self.val_interval < 1:
-            raise ValueError(f"--val-interval must be >= 1, got {self.val_interval}")
-        if self.val_interval_scope not in INTERVAL_SCOPES:
-            raise ValueError(f"--val-interval-scope must be one of {INTERVAL_SCOPES}")
-        if self.ordering not in ORDERINGS:
-            raise ValueError(f"--ordering must be one of {ORDERINGS}, got {self.ordering!r}")
-        if not self.lr > 0 or not math.isfinite(self.lr):
-            raise ValueError(f"--lr must be a positive number, got {self.lr}")
-        if not self.grad_clip >= 0:  # also refuses NaN
-            raise ValueError(f"--grad-clip must be >= 0 (0: no clipping), got {self.grad_clip}")
-        if self.weight_decay < 0:
-            raise ValueError(f"--weight-decay must be >= 0, got {self.weight_decay}")
-
-    def to_dict(self) -> dict[str, Any]:
-        data = asdict(self)
-        data["model"] = self.model.to_dict()
-        return data
 
 
 class TrainingFailed(RuntimeError):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import multiprocessing
 import signal
+import time
 from collections.abc import Iterator
 from contextlib import closing
 from dataclasses import dataclass
@@ -34,14 +35,16 @@ class LocalOutcome:
     scene_id: str
     results: list[Result]
     failure: TaskFailure | None
+    started: float | None = None  # time.time() when the task began (the worker was ready)
 
 
 def convert_one(converter: TaskConverter, task: Task, skip_ids: frozenset[str]) -> LocalOutcome:
     """Convert one task; its error becomes a reported failure, not a crash."""
+    started = time.time()
     try:
-        return LocalOutcome(task.scene_id, converter.convert_task(task, skip_ids), None)
+        return LocalOutcome(task.scene_id, converter.convert_task(task, skip_ids), None, started)
     except Exception as error:
-        return LocalOutcome(task.scene_id, [], failure_of(task.scene_id, error))
+        return LocalOutcome(task.scene_id, [], failure_of(task.scene_id, error), started)
 
 
 # The converter of this pool worker process, set once by _start_worker.

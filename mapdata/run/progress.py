@@ -25,6 +25,12 @@ class Outcome(Protocol):
     def failure(self) -> TaskFailure | None: ...
 
 
+def task_started(outcome: object) -> float | None:
+    """When the outcome's task began converting (time.time()), where the executor says."""
+    started = getattr(outcome, "started", None)
+    return started if isinstance(started, float) else None
+
+
 OutcomeT = TypeVar("OutcomeT", bound=Outcome)
 
 
@@ -66,6 +72,11 @@ def consume(
     try:
         for outcome in outcomes:
             progress.update(1)
+            started = task_started(outcome)
+            if started is not None and (
+                summary.first_task_started is None or started < summary.first_task_started
+            ):
+                summary.first_task_started = started
             if outcome.failure is not None:
                 summary.failures.append(outcome.failure)
                 report(f"FAILED {outcome.scene_id}: {outcome.failure.message}")

@@ -36,6 +36,7 @@ def run_conversion(
     down) and raises ConversionInterrupted, a KeyboardInterrupt carrying the partial summary.
     """
     start = time.perf_counter()
+    process_start = options.started if options.started is not None else time.time()
     summary = ConversionSummary(tasks=len(tasks))
     try:
         if options.executor == "ray":
@@ -49,4 +50,9 @@ def run_conversion(
         raise ConversionInterrupted(summary) from interrupt
     finally:
         summary.seconds = time.perf_counter() - start
+        if summary.first_task_started is not None:
+            ended = time.time()
+            first = max(summary.first_task_started, process_start)
+            summary.startup_seconds = first - process_start
+            summary.conversion_seconds = max(ended - first, 0.0)
     return summary

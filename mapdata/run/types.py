@@ -57,13 +57,16 @@ class SampleSink(Protocol):
 @dataclass(frozen=True)
 class RunOptions:
     """How to run: `workers` processes (or Ray CPUs of a local Ray), stop after `limit` new
-    samples, progress bar label `desc`, `executor` "local" or "ray" (at `ray_address`)."""
+    samples, progress bar label `desc`, `executor` "local" or "ray" (at `ray_address`).
+    `started` (time.time()) is where the summary's start-up begins: a console script passes
+    its process start; None is the start of `run_conversion`."""
 
     workers: int = 1
     limit: int | None = None
     desc: str = "converting"
     executor: str = "local"
     ray_address: str | None = None
+    started: float | None = None
 
     def __post_init__(self) -> None:
         if self.workers < 1:
@@ -116,6 +119,11 @@ class ConversionSummary:
     tasks: int = 0
     seconds: float = 0.0
     interrupted: bool = False
+    # Wall-clock time (time.time()) the first task began converting (a worker ready: devkit
+    # loaded), None before any did; start-up is the time before it, conversion the time after.
+    first_task_started: float | None = None
+    startup_seconds: float | None = None
+    conversion_seconds: float | None = None
 
     @property
     def exit_code(self) -> int:
@@ -128,13 +136,23 @@ class ConversionSummary:
         return 2 if self.failures else 0
 
     def line(self) -> str:
-        rate = self.written / self.seconds if self.seconds > 0 else 0.0
+        """The summary; its last samples/s figure is the conversion rate (start-up excluded)."""
         discards = ", ".join(f"{k}: {v}" for k, v in sorted(self.discarded.items())) or "none"
+        if self.startup_seconds is None or self.conversion_seconds is None:
+            rate = self.written / self.seconds if self.seconds > 0 else 0.0
+            timing = f"{self.seconds:.1f} s"
+        else:
+            total = self.conversion_seconds
+            rate = self.written / total if total > 0 else 0.0
+            timing = (
+                f"{self.startup_seconds + total:.1f} s (start-up {self.startup_seconds:.1f} s, "
+                f"conversion {total:.1f} s)"
+            )
         counts = (
             f"wrote {self.written} samples ({self.already_cached} already cached), "
             f"discarded {sum(self.discarded.values())} ({discards}), "
             f"failed {len(self.failures)}/{self.tasks} tasks, "
-            f"{self.seconds:.1f} s, {rate:.1f} samples/s"
+            f"{timing}, {rate:.1f} samples/s"
         )
         if self.interrupted:
             return f"interrupted: {counts}; the written samples are kept, rerun to resume"

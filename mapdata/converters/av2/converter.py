@@ -73,8 +73,10 @@ class Av2Converter(DatasetConverter):
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--root", required=True, type=Path, help="dataset root or split folder")
-        parser.add_argument("--split", required=True, help="train, val or test")
+        parser.add_argument(
+            "--root", required=True, type=Path, help="dataset root or split folder (required)"
+        )
+        parser.add_argument("--split", required=True, help="train, val or test (required)")
         parser.add_argument(
             "--frames",
             choices=FRAME_MODES,
@@ -88,7 +90,7 @@ class Av2Converter(DatasetConverter):
         parser.add_argument(
             "--include-failed-logs",
             action="store_true",
-            help="also convert the logs the baseline drops for broken maps",
+            help="also convert the logs the baseline drops for broken maps (default: off)",
         )
 
     @classmethod

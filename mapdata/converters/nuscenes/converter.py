@@ -51,9 +51,16 @@ class NuScenesConverter(DatasetConverter):
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--root", type=Path, required=True, help="nuScenes dataroot")
-        parser.add_argument("--version", required=True, help="table folder, e.g. v1.0-trainval")
-        parser.add_argument("--split", required=True, choices=SPLITS)
+        parser.add_argument("--root", type=Path, required=True, help="nuScenes dataroot (required)")
+        parser.add_argument(
+            "--version", required=True, help="table folder, e.g. v1.0-trainval (required)"
+        )
+        parser.add_argument(
+            "--split",
+            required=True,
+            choices=SPLITS,
+            help="the official scene split; mini_* need v1.0-mini (required)",
+        )
 
     @classmethod
     def from_args(cls, args: argparse.Namespace, config: GTConfig) -> Self:
