@@ -14,6 +14,7 @@ import hashlib
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -29,10 +30,14 @@ def _venv_python() -> Path:
     return VENV / "bin" / "python"
 
 
-def _pip(*args: str) -> None:
-    cmd = [str(_venv_python()), "-m", "pip", "install", "-q", "--disable-pip-version-check", *args]
-    print("+", " ".join(cmd[3:]), flush=True)
+def _pip(what: str, *args: str) -> None:
+    """One pip install, said before it starts (what and the command), pip's own progress
+    shown, and its time after: a first set-up downloads for minutes, never silently."""
+    cmd = [str(_venv_python()), "-m", "pip", "install", "--disable-pip-version-check", *args]
+    print(f"== installing {what}\n+ {' '.join(cmd[3:])}", flush=True)
+    started = time.monotonic()
     subprocess.run(cmd, check=True, cwd=ROOT)
+    print(f"== installed {what} in {time.monotonic() - started:.0f} s", flush=True)
 
 
 def _requirements_hash() -> str:
@@ -57,15 +62,22 @@ def setup() -> None:
     if STAMP.exists() and STAMP.read_text() == wanted:
         return
     if not _has_torch():
-        _pip(TORCH_CPU)
+        _pip(f"{TORCH_CPU} (CPU build; the largest download)", TORCH_CPU)
     constraints = ["-c", str(REQ / "constraints.txt")]
-    _pip(*constraints, "-r", str(REQ / "runtime.txt"), "-r", str(REQ / "dev.txt"))
+    _pip(
+        "the runtime and dev requirements",
+        *constraints,
+        "-r",
+        str(REQ / "runtime.txt"),
+        "-r",
+        str(REQ / "dev.txt"),
+    )
     if os.environ.get("MAPDATA_NO_RAY") != "1":
-        _pip(*constraints, "-r", str(REQ / "ray.txt"))
+        _pip("Ray (MAPDATA_NO_RAY=1 skips it)", *constraints, "-r", str(REQ / "ray.txt"))
     # The devkits' declared pins conflict with numpy 2 and with each other; their real
     # runtime imports are in runtime.txt, so they go in without their declared dependencies.
-    _pip("--no-deps", "-r", str(REQ / "devkits.txt"))
-    _pip("--no-deps", "--no-build-isolation", "-e", str(ROOT))
+    _pip("nuscenes-devkit and av2", "--no-deps", "-r", str(REQ / "devkits.txt"))
+    _pip("mapdata (editable)", "--no-deps", "--no-build-isolation", "-e", str(ROOT))
     STAMP.write_text(wanted)
 
 

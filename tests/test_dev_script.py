@@ -74,3 +74,17 @@ def test_an_unknown_task_prints_the_usage_and_exits_2(
 ) -> None:
     assert dev.main(["tset"]) == 2
     assert "--fast" in capsys.readouterr().out
+
+
+def test_pip_says_what_it_installs_and_shows_its_progress(
+    dev: ModuleType, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ran: list[list[str]] = []
+    monkeypatch.setattr(dev.subprocess, "run", lambda cmd, **kwargs: ran.append(list(cmd)))
+    dev._pip("Ray", "-r", "requirements/ray.txt")
+    (command,) = ran
+    assert command[1:4] == ["-m", "pip", "install"] and "-q" not in command  # pip's progress
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "== installing Ray"
+    assert out[1] == "+ install --disable-pip-version-check -r requirements/ray.txt"
+    assert out[2].startswith("== installed Ray in ") and out[2].endswith(" s")

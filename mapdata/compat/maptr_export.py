@@ -49,11 +49,12 @@ class ExportSummary:
 
 
 def maptr_annotations(
-    table: ExportTable, class_names: tuple[str, ...], profile: DatasetProfile
+    table: ExportTable, class_names: tuple[str, ...], dataset: str
 ) -> list[dict[str, list[np.ndarray]]]:
     """Per sample {class name: [float64 [K, D] vertices in MapTR's axes]} (the profile's axes
     and `maptr_dims`): nuScenes (x right, y forward) = (-y, x), D = 2; AV2 our (x, y, z),
     D = 3. Every class name is a key."""
+    profile = get_profile(dataset)
     vertices = table.vertices.astype(np.float64)
     coords = profile.to_maptr_axes(vertices)
     if profile.maptr_dims == 3 and vertices.shape[1] > 2:
@@ -112,13 +113,13 @@ def build_maptr_infos(
                 "the pickle's metadata needs; rebuild the cache with this mapdata",
             )
         table = read_export_table(cache, profile.cameras, nuscenes=True)
-        annotations = maptr_annotations(table, cache.config.classes, profile)
+        annotations = maptr_annotations(table, cache.config.classes, profile.name)
         return (
             nuscenes_infos(table, annotations, root, str(options["version"]), progress=progress),
             table,
         )
     table = read_export_table(cache, profile.cameras, nuscenes=False)
-    annotations = maptr_annotations(table, cache.config.classes, profile)
+    annotations = maptr_annotations(table, cache.config.classes, profile.name)
     return av2_samples(table, annotations, root, progress=progress), table
 
 
