@@ -36,6 +36,9 @@ ORIGINS = ("ego", "lidar")
 # rasterize for minutes (1000 px on a 200x100 mask), so a larger value is an argument error.
 MAX_THICKNESS = 50
 ORDERINGS = ("maptr_v2", "full")
+# How `--interval k` picks frames: every k-th of the whole split sorted by timestamp (MapTRv2's
+# protocol), or every k-th of each scene (the cache reader applies it).
+INTERVAL_SCOPES = ("split", "scene")
 # Value that pads unused orderings; far outside any ROI so it never wins a min.
 PAD_VALUE = -10000.0
 

@@ -6,9 +6,11 @@ baselines: a bare interpreter, and the imports every command paid before the reg
 one dataset only (both converters with both devkits, as the old registry scan did; torch, as
 the old `mapdata.compat` and `train_mapgr --help` did). Then one small synthetic scene is
 converted per dataset (`--workers 1`), with the command's wall time and the start-up /
-conversion split of its summary line.
+conversion split of its summary line. `--before DIR` (a tree holding an older `mapdata/`, e.g.
+`git archive d03c954 mapdata | tar -x -C DIR`) times that version's `--help` in the same run.
 
-    PYTHONPATH=. python scripts/bench_startup.py [--repeats 5] [--quick] [--markdown]
+    PYTHONPATH=. python scripts/bench_startup.py [--repeats 5] [--before DIR] [--quick]
+                                                 [--markdown]
 """
 
 from __future__ import annotations
@@ -50,25 +52,23 @@ BASELINES = {
 SUMMARY = re.compile(r"start-up ([\d.]+) s, conversion ([\d.]+) s\), ([\d.]+) samples/s")
 
 
-def _timed(argv: list[str]) -> tuple[float, float, str]:
-    """(child CPU s, wall s, stdout) of one command run to completion."""
+def _timed(argv: list[str], path: Path = ROOT) -> tuple[float, float, str]:
+    """(child CPU s, wall s, stdout) of one command run to completion, `path` first on the
+    import path."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     wall = time.perf_counter()
-    done = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, env=_env(), check=True)
+    env = {**os.environ, "PYTHONPATH": str(path)}
+    done = subprocess.run(argv, capture_output=True, text=True, cwd=path, env=env, check=True)
     wall = time.perf_counter() - wall
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return cpu, wall, done.stdout
 
 
-def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(ROOT)}
-
-
-def _median_run(argv: list[str], repeats: int) -> tuple[float, float]:
+def _median_run(argv: list[str], repeats: int, path: Path = ROOT) -> tuple[float, float]:
     """Median (CPU s, wall s) of `repeats` runs after one warm-up run (file cache filled)."""
-    _timed(argv)
-    runs = [_timed(argv)[:2] for _ in range(repeats)]
+    _timed(argv, path)
+    runs = [_timed(argv, path)[:2] for _ in range(repeats)]
     return statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
 
 
@@ -98,12 +98,21 @@ def main(argv: list[str] | None = None) -> int:
     parser = bench_parser(__doc__, QUICK_ARGS)
     parser.add_argument("--repeats", type=int, default=5, help="runs per command (default: 5)")
     parser.add_argument("--markdown", action="store_true", help="print Markdown tables")
+    parser.add_argument(
+        "--before",
+        type=Path,
+        default=None,
+        help="a tree with an older mapdata/ whose --help is timed too (default: none)",
+    )
     args = parse_args(parser, argv, QUICK_ARGS)
     rows = []
     for name, code in BASELINES.items():
         rows.append((name, *_median_run([sys.executable, "-c", code], args.repeats)))
     for name, module in SCRIPTS.items():
         command = [sys.executable, "-m", module, "--help"]
+        if args.before is not None:
+            before = _median_run(command, args.repeats, args.before.resolve())
+            rows.append((f"{name} --help, before", *before))
         rows.append((f"{name} --help", *_median_run(command, args.repeats)))
     with tempfile.TemporaryDirectory() as tmp:
         conversions = _conversions(Path(tmp))

@@ -33,7 +33,7 @@ from mapdata.cache.schema import (
     with_columns,
 )
 from mapdata.errors import InputError
-from mapdata.types import GTConfig, MapSample
+from mapdata.types import INTERVAL_SCOPES, GTConfig, MapSample
 
 # Rows read per call when iterating (a run of whole row groups).
 ITER_ROWS = 256
@@ -61,9 +61,6 @@ def _stored(parquet: pq.ParquetFile, columns: list[str]) -> list[str]:
     ones; the reader adds them as null columns)."""
     names = set(parquet.schema_arrow.names)
     return [name for name in columns if name in names]
-
-
-INTERVAL_SCOPES = ("split", "scene")
 
 
 def _every_kth_of_split(

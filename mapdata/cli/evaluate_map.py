@@ -23,14 +23,13 @@ import sys
 import time
 from pathlib import Path
 
-from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import InputError
 from mapdata.eval import DEFAULT_THRESHOLDS, evaluate
 from mapdata.eval.gt import read_gt
 from mapdata.eval.predictions import read_predictions
 from mapdata.eval.protocol import frame_selection
 from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
-from mapdata.types import ALL_CLASS_NAMES
+from mapdata.types import ALL_CLASS_NAMES, INTERVAL_SCOPES
 
 
 def parse_thresholds(text: str) -> tuple[float, ...]:

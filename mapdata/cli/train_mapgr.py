@@ -13,13 +13,11 @@ import sys
 from dataclasses import replace
 from typing import Any
 
-from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import MapDataError
-from mapdata.eval.protocol import frame_selection
 from mapdata.mapgr.config import ModelConfig
 from mapdata.mapgr.presets import PRESETS, Preset
 from mapdata.mapgr.run_config import DegradeConfig, TrainConfig
-from mapdata.types import ORDERINGS
+from mapdata.types import INTERVAL_SCOPES, ORDERINGS
 
 DEFAULT_PRESET = "paper"
 # Options whose default comes from --preset: (flag's dest, where the preset keeps it).
@@ -184,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"train_mapgr: {error}", file=sys.stderr)
         return 2
     if config.val_data and config.val_interval is None:
+        from mapdata.eval.protocol import frame_selection
+
         try:  # the same default as evaluate_map's, said at start; train() reports a bad cache
             frames = frame_selection(config.val_data, None)
         except MapDataError:

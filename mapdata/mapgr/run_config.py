@@ -10,9 +10,8 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.mapgr.config import LossConfig, ModelConfig
-from mapdata.types import ORDERINGS
+from mapdata.types import INTERVAL_SCOPES, ORDERINGS
 
 
 @dataclass(frozen=True)
