@@ -12,6 +12,7 @@ conversion only, so the options (`--help`) load neither.
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
 from dataclasses import dataclass, replace
 from importlib import metadata
@@ -31,6 +32,14 @@ from mapdata.converters.av2.profile import PROFILE
 from mapdata.converters.base import DatasetConverter, TaskListing
 from mapdata.errors import InputError
 from mapdata.types import Discard, GTConfig, MapSample
+
+# What converting a log imports (the devkit's map API and geometry, the GT rules).
+_CONVERSION_MODULES = (
+    "av2.geometry.geometry",
+    "mapdata.converters.av2.gt",
+    "mapdata.converters.av2.log_map",
+    "mapdata.sample",
+)
 
 
 @dataclass(frozen=True)
@@ -122,6 +131,12 @@ class Av2Converter(DatasetConverter):
         root = str(listing.dataset_root)
         tasks = tuple(Av2LogTask(p.name, str(p), root) for p in listing.log_dirs)
         return TaskListing(tasks, listing.notes())
+
+    def worker_init(self) -> None:
+        """Import the devkit and the GT rules once per worker, before its first log (so the
+        summary counts them as start-up, not as the first log's conversion)."""
+        for module in _CONVERSION_MODULES:
+            importlib.import_module(module)
 
     def convert_task(self, task: Av2LogTask, skip_ids: frozenset[str]) -> list[MapSample | Discard]:
         """Every frame of one log as a MapSample (or a Discard), sorted by timestamp.
