@@ -9,6 +9,7 @@ it was asked for.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import pkgutil
 from pathlib import Path
@@ -21,8 +22,9 @@ if TYPE_CHECKING:
 _PACKAGE = "mapdata.converters"
 
 
+@functools.cache
 def dataset_names() -> tuple[str, ...]:
-    """The known dataset names, sorted (the dataset folders; nothing is imported)."""
+    """The known dataset names, sorted (the dataset folders, listed once; nothing imported)."""
     folder = [str(Path(__file__).parent)]
     return tuple(sorted(p.name for p in pkgutil.iter_modules(folder) if p.ispkg))
 
@@ -43,6 +45,7 @@ def find_profile(name: str) -> DatasetProfile | None:
     return get_profile(name) if name in dataset_names() else None
 
 
+@functools.cache
 def get_profile(name: str) -> DatasetProfile:
     """The profile of a dataset (a manifest's `dataset`); ValueError lists the known names."""
     return _module_of(name, "profile").PROFILE  # type: ignore[attr-defined,no-any-return]
