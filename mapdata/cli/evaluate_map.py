@@ -24,11 +24,7 @@ import time
 from pathlib import Path
 
 from mapdata.errors import InputError
-from mapdata.eval import DEFAULT_THRESHOLDS, evaluate
-from mapdata.eval.gt import read_gt
-from mapdata.eval.predictions import read_predictions
-from mapdata.eval.protocol import frame_selection
-from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
+from mapdata.eval.ap import DEFAULT_THRESHOLDS
 from mapdata.types import ALL_CLASS_NAMES, INTERVAL_SCOPES
 
 
@@ -104,6 +100,13 @@ def main(argv: list[str] | None = None) -> int:
                 f"evaluate_map: --{name} must be >= 1, got {getattr(args, name)}", file=sys.stderr
             )
             return 2
+    # The evaluator and the readers (pyarrow) load after parsing: `--help` stays light.
+    from mapdata.eval import evaluate
+    from mapdata.eval.gt import read_gt
+    from mapdata.eval.predictions import read_predictions
+    from mapdata.eval.protocol import frame_selection
+    from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
+
     started = time.perf_counter()
     try:
         frames = frame_selection(args.gt, args.interval)

@@ -15,7 +15,6 @@ import argparse
 import importlib
 import math
 from dataclasses import dataclass, replace
-from importlib import metadata
 from pathlib import Path
 from typing import Self
 
@@ -114,6 +113,8 @@ class Av2Converter(DatasetConverter):
         )
 
     def versions(self) -> dict[str, str]:
+        from importlib import metadata  # ~0.1 s: not on the --help path
+
         return {"av2": metadata.version("av2")}
 
     def source_options(self) -> dict[str, str | int | float | bool]:

@@ -10,14 +10,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.feather as feather
 
 from mapdata.converters.av2.profile import PROFILE
 from mapdata.errors import InputError
 from mapdata.types import CameraRecord, Discard, DiscardReason
+
+if TYPE_CHECKING:  # pyarrow loads with the first table read: `prepare_av2 --help` needs none
+    import pyarrow as pa
 
 RING_CAMERAS: tuple[str, ...] = PROFILE.cameras
 LIDAR = "up_lidar"
@@ -73,6 +75,9 @@ def _se3(quat_wxyz: np.ndarray, translation: np.ndarray) -> np.ndarray:
 
 
 def _read_table(path: Path, record: str, columns: tuple[str, ...]) -> pa.Table:
+    import pyarrow as pa
+    import pyarrow.feather as feather
+
     if not path.is_file():
         raise InputError(path, record, "file missing")
     try:
@@ -103,6 +108,8 @@ def _check_quaternions(quat_wxyz: np.ndarray, path: Path, record: str) -> None:
 
 def _timestamps(table: pa.Table, path: Path, record: str) -> np.ndarray:
     """The int64 `timestamp_ns` column; another type is refused, never cast."""
+    import pyarrow as pa
+
     kind = table.schema.field("timestamp_ns").type
     if not pa.types.is_integer(kind):
         raise InputError(path, record, f"timestamp_ns must be an integer column, got {kind}")

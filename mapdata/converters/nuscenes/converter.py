@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Self
 
@@ -67,6 +66,8 @@ class NuScenesConverter(DatasetConverter):
         return cls(args.root, args.version, args.split, config)
 
     def versions(self) -> dict[str, str]:
+        from importlib import metadata  # ~0.1 s: not on the --help path
+
         return {"nuscenes-devkit": metadata.version("nuscenes-devkit")}
 
     def source_options(self) -> dict[str, str | int | float | bool]:
