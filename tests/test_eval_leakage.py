@@ -100,3 +100,10 @@ def test_a_bad_leak_distance_exits_2(
     argv = ["--gt", str(tmp_path), "--pred", "p.parquet", "--by-leakage", "--leak-distance", bad]
     assert main(argv) == 2
     assert "--leak-distance must be finite metres > 0" in capsys.readouterr().err
+
+
+def test_the_cli_default_leak_distance_is_the_library_s() -> None:
+    from mapdata.cli.evaluate_map import DEFAULT_LEAK_DISTANCE_M as cli_default
+    from mapdata.eval.leakage import DEFAULT_LEAK_DISTANCE_M
+
+    assert cli_default == DEFAULT_LEAK_DISTANCE_M

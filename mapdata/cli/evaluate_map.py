@@ -37,23 +37,21 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import InputError
-from mapdata.eval import evaluate
-from mapdata.eval.ap import EvalResult
-from mapdata.eval.gt import GTSelection, cache_config, read_gt, read_nearest_train
-from mapdata.eval.leakage import (
-    DEFAULT_LEAK_DISTANCE_M,
-    LeakageParts,
-    evaluate_parts,
-    split_by_leakage,
-)
-from mapdata.eval.predictions import predictions_dims, read_predictions
-from mapdata.eval.protocol import PROTOCOLS, ProtocolError, Scoring, load_protocol
-from mapdata.eval.raster_iou import check_per_class_masks, raster_iou
-from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
-from mapdata.types import ALL_CLASS_NAMES
+from mapdata.eval.protocol import PROTOCOLS, ProtocolError, load_protocol
+from mapdata.types import ALL_CLASS_NAMES, INTERVAL_SCOPES
+
+if TYPE_CHECKING:
+    from mapdata.eval.ap import EvalResult
+    from mapdata.eval.gt import GTSelection
+    from mapdata.eval.leakage import LeakageParts
+    from mapdata.eval.protocol import Scoring
+
+# Matches mapdata.eval.leakage.DEFAULT_LEAK_DISTANCE_M (a test checks), kept here so that
+# parsing loads no evaluator.
+DEFAULT_LEAK_DISTANCE_M = 5.0
 
 
 def parse_thresholds(text: str) -> tuple[float, ...]:
@@ -93,13 +91,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="AP columns in metres (default: the protocol's, 0.2,0.5,1.0,1.5 for maptr); "
         "its mean APs use their own sets",
     )
-    parser.add_argument("--json", type=Path, default=None, help="write the result JSON here")
+    parser.add_argument(
+        "--json", type=Path, default=None, help="write the result JSON here (default: none)"
+    )
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     parser.add_argument(
         "--interval",
         type=int,
-        default=1,
-        help="evaluate every k-th frame (the AV2 baseline validates on 4); default 1",
+        default=None,
+        help="evaluate every k-th frame; default: the GT cache's dataset protocol (av2 every "
+        "4th of the split sorted by time, nuscenes every frame), as train_mapgr validates",
     )
     parser.add_argument(
         "--interval-scope",
@@ -163,7 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     for name in ("workers", "interval"):
-        if getattr(args, name) < 1:
+        if getattr(args, name) is not None and getattr(args, name) < 1:
             print(
                 f"evaluate_map: --{name} must be >= 1, got {getattr(args, name)}", file=sys.stderr
             )
@@ -177,8 +178,20 @@ def main(argv: list[str] | None = None) -> int:
         if problem:
             print(f"evaluate_map: bad --json {args.json}: {problem}", file=sys.stderr)
             return 2
+    # The evaluator and the readers (pyarrow) load after parsing: `--help` stays light.
+    from mapdata.eval import evaluate
+    from mapdata.eval.frame_protocol import frame_selection
+    from mapdata.eval.gt import cache_config, read_gt, read_nearest_train
+    from mapdata.eval.leakage import split_by_leakage
+    from mapdata.eval.predictions import predictions_dims, read_predictions
+    from mapdata.eval.raster_iou import check_per_class_masks
+    from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
+
     started = time.perf_counter()
     try:
+        frames = frame_selection(args.gt, args.interval)
+        args.interval = frames.interval
+        print(f"evaluate_map: {frames.line}", file=sys.stderr)
         config = cache_config(args.gt)
         if args.raster_iou:
             check_per_class_masks(config, args.gt)
@@ -283,6 +296,10 @@ def _extra_results(
 ) -> dict:
     """The JSON's `"by_leakage"` (each part scored as the whole is) and `"raster_iou"`, as
     asked for."""
+    from mapdata.eval import evaluate
+    from mapdata.eval.leakage import evaluate_parts
+    from mapdata.eval.raster_iou import raster_iou
+
     extras: dict = {}
     if leakage is not None:
 

@@ -28,9 +28,9 @@ import numpy as np
 
 from mapdata.cache import MapCache
 from mapdata.compat.maptr import maptr_layout
-from mapdata.compat.maptr_export_av2 import AV2_CAMERAS, av2_samples
+from mapdata.compat.maptr_export_av2 import av2_samples
 from mapdata.compat.maptr_export_can_bus import CAN_BUS_FOLDER, CanBus, can_bus_vectors
-from mapdata.compat.maptr_export_nuscenes import NUSCENES_CAMERAS, nuscenes_infos
+from mapdata.compat.maptr_export_nuscenes import nuscenes_infos
 from mapdata.compat.maptr_export_pickle import dump_portable
 from mapdata.compat.maptr_export_root import check_root_dir, check_root_files
 from mapdata.compat.maptr_export_sweeps import (
@@ -40,10 +40,9 @@ from mapdata.compat.maptr_export_sweeps import (
     scene_names,
 )
 from mapdata.compat.maptr_export_table import ExportTable, read_export_table
+from mapdata.converters.profile import DatasetProfile
+from mapdata.converters.registry import dataset_names, get_profile
 from mapdata.errors import InputError
-
-# The GT frame origin of the baseline's annotation per dataset.
-BASELINE_ORIGIN = {"nuscenes": "lidar", "av2": "ego"}
 
 
 @dataclass(frozen=True)
@@ -63,13 +62,14 @@ class ExportSummary:
 def maptr_annotations(
     table: ExportTable, class_names: tuple[str, ...], dataset: str
 ) -> list[dict[str, list[np.ndarray]]]:
-    """Per sample {class name: [float64 [K, D] vertices in MapTR's axes]}: nuScenes (x right,
-    y forward) = (-y, x), D = 2; AV2 our (x, y, z), D = 3. Every class name is a key."""
+    """Per sample {class name: [float64 [K, D] vertices in MapTR's axes]} (the profile's axes
+    and `maptr_dims`): nuScenes (x right, y forward) = (-y, x), D = 2; AV2 our (x, y, z),
+    D = 3. Every class name is a key."""
+    profile = get_profile(dataset)
     vertices = table.vertices.astype(np.float64)
-    if dataset == "nuscenes":
-        coords = np.stack([-vertices[:, 1], vertices[:, 0]], axis=1)
-    else:
-        coords = np.ascontiguousarray(vertices)
+    coords = profile.to_maptr_axes(vertices)
+    if profile.maptr_dims == 3 and vertices.shape[1] > 2:
+        coords = np.column_stack([coords, vertices[:, 2]])
     lines = [coords[a:b] for a, b in itertools.pairwise(table.vertex_start.tolist())]
     classes = table.instance_class.tolist()
     if classes and max(classes) >= len(class_names):
@@ -85,13 +85,15 @@ def maptr_annotations(
     return annotations
 
 
-def _dataset_kind(cache: MapCache) -> str:
+def _dataset_profile(cache: MapCache) -> DatasetProfile:
     dataset = cache.manifest["dataset"]
-    if dataset not in BASELINE_ORIGIN:
+    if dataset not in dataset_names():
+        known = " or ".join(dataset_names())
         raise InputError(
-            cache.path, None, f"no MapTR info pickle for dataset {dataset!r} (nuscenes or av2)"
+            cache.path, None, f"no MapTR info pickle for dataset {dataset!r} ({known})"
         )
-    origin = BASELINE_ORIGIN[dataset]
+    profile = get_profile(dataset)
+    origin = profile.baseline_origin
     if cache.config.origin != origin:
         raise InputError(
             cache.path,
@@ -103,7 +105,7 @@ def _dataset_kind(cache: MapCache) -> str:
         maptr_layout(dataset, cache.config)
     except ValueError as error:
         raise InputError(cache.path, None, str(error)) from error
-    return dataset
+    return profile
 
 
 def _can_bus_warning(bus: CanBus, folder: Path, num_samples: int) -> tuple[str, ...]:
@@ -125,10 +127,12 @@ def build_maptr_infos(
     read, before the pickle is built (a directory holding the cache's files; for nuScenes also
     the tables of its version, which give the sweeps);
     nuScenes' `can_bus` comes from the expansion folder `can_bus` (default ROOT/can_bus)."""
-    dataset = _dataset_kind(cache)
-    if dataset != "nuscenes" and can_bus is not None:
-        raise InputError(can_bus, None, f"--can-bus is for nuScenes caches; this one is {dataset}")
-    if dataset == "nuscenes":
+    profile = _dataset_profile(cache)
+    if profile.name != "nuscenes" and can_bus is not None:
+        raise InputError(
+            can_bus, None, f"--can-bus is for nuScenes caches; this one is {profile.name}"
+        )
+    if profile.name == "nuscenes":  # the two pickle layouts are the baseline's, one per dataset
         options = cache.manifest.get("source_options") or {}
         if "version" not in options:
             raise InputError(
@@ -140,7 +144,7 @@ def build_maptr_infos(
         folder = Path(can_bus) if can_bus is not None else Path(root) / CAN_BUS_FOLDER
         if can_bus is not None and not folder.is_dir():
             raise InputError(folder, None, "--can-bus is not a directory (the CAN bus expansion)")
-        table = read_export_table(cache, NUSCENES_CAMERAS, nuscenes=True)
+        table = read_export_table(cache, profile.cameras, nuscenes=True)
         check_root_dir(root)
         tables = read_tables(root, str(options["version"]))
         key_lidar = key_lidar_tokens(tables, table)  # the cache's samples are the tables'
@@ -148,7 +152,7 @@ def build_maptr_infos(
         sweeps = lidar_sweeps(tables, table, key_lidar, root)
         stamps = (table.timestamps_ns // 1000).tolist()
         bus = can_bus_vectors(folder, scene_names(tables, table), stamps, table.sample_ids)
-        annotations = maptr_annotations(table, cache.config.classes, dataset)
+        annotations = maptr_annotations(table, cache.config.classes, profile.name)
         infos = nuscenes_infos(
             table,
             annotations,
@@ -159,10 +163,10 @@ def build_maptr_infos(
             progress=progress,
         )
         return infos, table, _can_bus_warning(bus, folder, len(table))
-    table = read_export_table(cache, AV2_CAMERAS, nuscenes=False)
+    table = read_export_table(cache, profile.cameras, nuscenes=False)
     check_root_dir(root)
     check_root_files(root, table)
-    annotations = maptr_annotations(table, cache.config.classes, dataset)
+    annotations = maptr_annotations(table, cache.config.classes, profile.name)
     return av2_samples(table, annotations, root, progress=progress), table, ()
 
 

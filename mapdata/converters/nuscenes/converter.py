@@ -1,19 +1,19 @@
 """The nuScenes converter: one task per scene, the devkit loaded once per worker process.
 
 `list_tasks` reads only scene.json (the devkit is loaded in the workers by `worker_init`);
-`convert_task` converts one scene with `scene.convert_scene`.
+`convert_task` converts one scene with `scene.convert_scene`. The devkit and the GT rules are
+imported on first conversion only, so the options (`--help`) load neither.
 """
 
 from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
-from typing import Self
+from typing import TYPE_CHECKING, Self
 
 from mapdata.converters.base import DatasetConverter, TaskListing
-from mapdata.converters.nuscenes.scene import DATASET, convert_scene
+from mapdata.converters.nuscenes.profile import PROFILE
 from mapdata.converters.nuscenes.tables import (
     SPLITS,
     check_dataroot,
@@ -22,14 +22,14 @@ from mapdata.converters.nuscenes.tables import (
     read_table,
     split_scene_names,
 )
-from mapdata.converters.nuscenes.tracks import official_splits, scene_tracks
 from mapdata.errors import InputError
-from mapdata.splits.assign import SplitAssignment, assign_splits, training_split_of
 from mapdata.splits.geo import GeoSplitOptions
-from mapdata.splits.leakage import is_training_split
-from mapdata.splits.nearest import TrainingPositions
 from mapdata.splits.options import add_split_set_options, geo_options, split_set_source_options
 from mapdata.types import Discard, GTConfig, MapSample
+
+if TYPE_CHECKING:
+    from mapdata.splits.assign import SplitAssignment
+    from mapdata.splits.nearest import TrainingPositions
 
 
 @dataclass(frozen=True)
@@ -43,7 +43,7 @@ class NuScenesTask:
 class NuScenesConverter(DatasetConverter):
     """nuScenes: samples, poses and calibrations via `NuScenes`, maps via `NuScenesMap`."""
 
-    name = DATASET
+    name = PROFILE.name
     default_origin = "lidar"
 
     def __init__(
@@ -70,14 +70,16 @@ class NuScenesConverter(DatasetConverter):
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--root", type=Path, required=True, help="nuScenes dataroot")
-        parser.add_argument("--version", required=True, help="table folder, e.g. v1.0-trainval")
+        parser.add_argument("--root", type=Path, required=True, help="nuScenes dataroot (required)")
+        parser.add_argument(
+            "--version", required=True, help="table folder, e.g. v1.0-trainval (required)"
+        )
         parser.add_argument(
             "--split",
             required=True,
-            help=f"a split of --split-set: official {', '.join(SPLITS)}; streammapnet train, "
-            "val; lilja-near train, val, test; lilja-far train_a, val_a, train_b, val_b; "
-            "geo: the names of --geo-ratios",
+            help=f"a split of --split-set: official {', '.join(SPLITS)} (mini_* need v1.0-mini); "
+            "streammapnet train, val; lilja-near train, val, test; lilja-far train_a, val_a, "
+            "train_b, val_b; geo: the names of --geo-ratios (required)",
         )
         add_split_set_options(parser)
 
@@ -94,6 +96,8 @@ class NuScenesConverter(DatasetConverter):
         )
 
     def versions(self) -> dict[str, str]:
+        from importlib import metadata  # ~0.1 s: not on the --help path
+
         return {"nuscenes-devkit": metadata.version("nuscenes-devkit")}
 
     def source_options(self) -> dict[str, str | int | float | bool]:
@@ -114,6 +118,9 @@ class NuScenesConverter(DatasetConverter):
                 scenes[scene["name"]] = scene["token"]
             except KeyError as error:
                 raise InputError(path, scene.get("token"), f"scene lacks {error}") from None
+        from mapdata.converters.nuscenes.tracks import official_splits, scene_tracks
+        from mapdata.splits.assign import assign_splits
+
         notes: tuple[str, ...] = ()
         assignment = assign_splits(
             self.split_set,
@@ -137,6 +144,11 @@ class NuScenesConverter(DatasetConverter):
 
     def _read_training_positions(self, assignment: SplitAssignment) -> str:
         """Read the training split's key-frame positions for `nearest_train_m`; a note."""
+        from mapdata.converters.nuscenes.tracks import scene_tracks
+        from mapdata.splits.assign import training_split_of
+        from mapdata.splits.leakage import is_training_split
+        from mapdata.splits.nearest import TrainingPositions
+
         if is_training_split(self.split):
             return f"nearest_train_m not recorded: {self.split} is a training split"
         train_split = training_split_of(self.split)
@@ -151,8 +163,13 @@ class NuScenesConverter(DatasetConverter):
     def convert_task(
         self, task: NuScenesTask, skip_ids: frozenset[str]
     ) -> list[MapSample | Discard]:
+        from mapdata.converters.nuscenes.scene import convert_scene
+
         nusc = load_devkit(self.root, self.version)
         results = convert_scene(
             nusc, self.root, self.version, self.split, task.scene_id, self.config, skip_ids
         )
         return results if self._training is None else self._training.annotate(results)
+
+
+CONVERTER = NuScenesConverter
