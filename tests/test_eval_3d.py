@@ -97,7 +97,8 @@ def test_evaluate_map_scores_3d_as_the_baseline(
     assert all(line.shape[1] == 3 for _, _, lines in stored.values() for line in lines)
 
     out = tmp_path / "ap.json"
-    assert main(["--gt", str(av2_cache), "--pred", str(pred_path), "--json", str(out)]) == 0
+    every = ["--interval", "1"]  # every frame, as the reference scores them (AV2's protocol: 4th)
+    assert main(["--gt", str(av2_cache), "--pred", str(pred_path), "--json", str(out), *every]) == 0
     captured = capsys.readouterr()
     assert "scoring in 3D (x, y, z): 3D predictions on a 3D GT cache" in captured.err
     assert "in 3D in" in captured.out.splitlines()[-1]
@@ -108,7 +109,19 @@ def test_evaluate_map_scores_3d_as_the_baseline(
 
     # The same predictions in 2D: the z errors no longer count, so the numbers differ.
     assert (
-        main(["--gt", str(av2_cache), "--pred", str(pred_path), "--json", str(out), "--dims", "2"])
+        main(
+            [
+                "--gt",
+                str(av2_cache),
+                "--pred",
+                str(pred_path),
+                "--json",
+                str(out),
+                "--dims",
+                "2",
+                *every,
+            ]
+        )
         == 0
     )
     two = json.loads(out.read_text())

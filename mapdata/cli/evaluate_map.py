@@ -136,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--raster-iou",
         action="store_true",
         help="also report the per-class IoU of the rasterized predictions against the "
-        "cache's masks (HDMapNet's IoU)",
+        "cache's masks (HDMapNet's IoU) (default: off)",
     )
     parser.add_argument(
         "--raster-min-score",
@@ -149,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--by-leakage",
         action="store_true",
         help="also report AP for leaking and non-leaking samples separately (the cache's "
-        "nearest_train_m, from prepare_* --nearest-train)",
+        "nearest_train_m, from prepare_* --nearest-train) (default: off)",
     )
     parser.add_argument(
         "--leak-distance",

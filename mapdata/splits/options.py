@@ -56,7 +56,7 @@ def add_split_set_options(parser: argparse.ArgumentParser) -> None:
         "--nearest-train",
         action="store_true",
         help="record per sample its distance to the nearest sample of the split set's "
-        "training split (column nearest_train_m; reads that split's poses)",
+        "training split (column nearest_train_m; reads that split's poses) (default: off)",
     )
 
 
