@@ -1,11 +1,13 @@
 """Per-map index of the nuScenes records the GT rules use, and the rules applied per sample.
 
 Each map's divider lines and ped-crossing, road-segment and lane polygons are extracted once
-(in map-file record order) and validated once. Dividers, crossings and the chunked map-wide
-outline of union(road segments, lanes) share one shapely STRtree. Per sample only what truly
-intersects the patch is taken, re-sorted into order, moved, clipped, unioned (crossings) and
-outlined with vectorized shapely 2 calls (GT_SPEC "nuScenes rules"). The optional centerline
-class has its own per-map index (`centerline_index`), built only when asked for.
+(in map-file record order) and validated once, dividers into one shapely STRtree, polygons into
+another. Per scene only what truly intersects each sample's patch is taken, in record order:
+dividers are moved and clipped in the GT frame; crossings and boundaries go through the
+baseline's chain in its patch frame (`rings`), so their vertex sequences are the baseline's
+(GT_SPEC "nuScenes rules"). All of it with vectorized shapely 2 calls over the scene's samples.
+The optional centerline class has its own per-map index (`centerline_index`), built only when
+asked for.
 """
 
 from __future__ import annotations
@@ -20,15 +22,21 @@ import shapely
 from nuscenes.map_expansion.map_api import NuScenesMap
 
 from mapdata.converters.nuscenes.centerline_index import CenterlineIndex
+from mapdata.converters.nuscenes.rings import (
+    PatchPose,
+    clip_to_patches,
+    local_box,
+    outline_lines,
+    to_gt_frame,
+    union_per_row,
+)
 from mapdata.errors import InputError
-from mapdata.geometry import Frame, line_parts, polygon_outlines, roi_box
-from mapdata.geometry_batch import POLYGON, ROI_MARGIN, Roi
+from mapdata.geometry import Frame, line_parts
+from mapdata.geometry_batch import ROI_MARGIN, Roi, groups
 from mapdata.types import MapClass, MapInstance
 
 LOGGER = logging.getLogger(__name__)
 DIVIDER_LAYERS = ("road_divider", "lane_divider")
-CHUNK_SEGMENTS = 48  # segments per indexed piece of the map-wide boundary outline
-SLIVER_AREA = 1e-6  # m²: a union ring enclosing less is a numerical sliver
 
 
 class NodeTable:
@@ -102,90 +110,56 @@ def _dividers(nmap: NuScenesMap, nodes: NodeTable, skipped: Counter[str]) -> lis
     return list(shapely.linestrings(nodes.xy[np.concatenate(rows)], indices=line_of_vertex))
 
 
-def _boundary_chunks(
-    surfaces: list[shapely.Polygon], skipped: Counter[str]
-) -> tuple[list[shapely.LineString], list[int]]:
-    """The outline of union(road segments, lanes) of the whole map, as short ordered chunks.
-
-    Rings are oriented as the boundary rule wants (exteriors clockwise, holes
-    counter-clockwise), exteriors of all polygons first, then all holes, and cut into chunks
-    of CHUNK_SEGMENTS segments so a patch query returns only the nearby pieces. Returns the
-    chunks in ring order and the ring index of each. Zero-area sliver rings, which GEOS can
-    leave in a union of polygons sharing edges, are dropped and counted in `skipped`.
-    """
-    if not surfaces:
-        return [], []
-    union = shapely.union_all(np.asarray(surfaces, dtype=object))
-    parts = shapely.get_parts(union)
-    polygons = shapely.orient_polygons(
-        parts[shapely.get_type_id(parts) == POLYGON], exterior_cw=True
-    )
-    rings = list(shapely.get_exterior_ring(polygons))
-    rings += [
-        shapely.get_interior_ring(polygon, i)
-        for polygon in polygons
-        for i in range(shapely.get_num_interior_rings(polygon))
-    ]
-    slivers = shapely.area(shapely.polygons(rings)) < SLIVER_AREA
-    if slivers.any():
-        skipped["boundary: zero-area sliver ring of the road/lane union"] += int(slivers.sum())
-    chunks: list[shapely.LineString] = []
-    ring_of_chunk: list[int] = []
-    for ring_index, ring in enumerate(np.asarray(rings, dtype=object)[~slivers]):
-        coords = shapely.get_coordinates(ring)
-        for start in range(0, len(coords) - 1, CHUNK_SEGMENTS):
-            chunks.append(shapely.LineString(coords[start : start + CHUNK_SEGMENTS + 1]))
-            ring_of_chunk.append(ring_index)
-    return chunks, ring_of_chunk
-
-
 class Layer(IntEnum):
-    """Which rule a record feeds; records of all layers share one STRtree."""
+    """Which rule a polygon record feeds; the polygon layers share one STRtree, in this order."""
 
-    DIVIDER = 0
     PED_CROSSING = 1
-    BOUNDARY = 2  # chunks of the map-wide outline of union(road segments, lanes)
+    ROAD_SEGMENT = 2
+    LANE = 3
 
 
 class MapIndex:
     """The GT-relevant records of one nuScenes map, indexed for per-sample patch queries.
 
-    Dividers and crossings are stored in map-file order, boundary chunks in ring order, so
-    sorted STRtree hits come in the rules' order.
+    Dividers in one STRtree, the polygon layers (crossings, road segments, lanes) in another,
+    each layer in map-file order, so sorted STRtree hits come in the rules' order.
     """
 
     def __init__(self, nmap: NuScenesMap, centerlines: bool = False) -> None:
         nodes = NodeTable(nmap)
         self.centerlines = CenterlineIndex(nmap) if centerlines else None
         self.skipped: Counter[str] = Counter()
-        dividers = _dividers(nmap, nodes, self.skipped)
-        crossings = _polygons(nmap, "ped_crossing", nodes, self.skipped)
-        surfaces = _polygons(nmap, "road_segment", nodes, self.skipped)
-        surfaces += _polygons(nmap, "lane", nodes, self.skipped)
-        chunks, ring_of_chunk = _boundary_chunks(surfaces, self.skipped)
-        by_layer = {Layer.DIVIDER: dividers, Layer.PED_CROSSING: crossings, Layer.BOUNDARY: chunks}
-        self.geoms = np.asarray([g for layer in Layer for g in by_layer[layer]], dtype=object)
+        self.dividers = np.asarray(_dividers(nmap, nodes, self.skipped), dtype=object)
+        self.divider_tree = shapely.STRtree(self.dividers)
+        by_layer = {
+            Layer.PED_CROSSING: _polygons(nmap, "ped_crossing", nodes, self.skipped),
+            Layer.ROAD_SEGMENT: _polygons(nmap, "road_segment", nodes, self.skipped),
+            Layer.LANE: _polygons(nmap, "lane", nodes, self.skipped),
+        }
+        self.polygons = np.asarray([g for layer in Layer for g in by_layer[layer]], dtype=object)
         self.layer = np.concatenate(
             [np.full(len(by_layer[layer]), layer, dtype=np.int8) for layer in Layer]
         )
-        # Ring of each boundary chunk (-1 for other records).
-        self.ring = np.concatenate(
-            [np.full(len(dividers) + len(crossings), -1), np.asarray(ring_of_chunk, dtype=int)]
-        )
-        self.tree = shapely.STRtree(self.geoms)
+        self.polygon_tree = shapely.STRtree(self.polygons)
         for reason, count in sorted(self.skipped.items()):
             LOGGER.warning("map %s: skipped %d records: %s", nmap.map_name, count, reason)
 
     def instances_many(
-        self, frames: Sequence[Frame], roi: Roi, frame_names: Sequence[str] | None = None
+        self,
+        frames: Sequence[Frame],
+        roi: Roi,
+        frame_names: Sequence[str] | None = None,
+        patches: Sequence[PatchPose] | None = None,
     ) -> list[list[MapInstance]]:
-        """GT instances of many samples (a scene), with one patch query and one clip per kind.
+        """GT instances of many samples (a scene), each rule batched over all of them.
 
-        Records truly intersecting each patch, in order, are moved into that sample's frame and
-        clipped to the ROI rectangle (an axis-aligned rectangle clip, GEOS's fast path: the
-        same set as intersecting with the rotated patch in global coordinates). With
-        `frame_names` (the frames' sample ids, named in errors) the centerlines follow the
-        other classes; the index must then have been built with `centerlines=True`.
+        Dividers: records truly intersecting each frame's patch, in order, moved into the frame
+        and clipped to the ROI rectangle (an axis-aligned rectangle clip, GEOS's fast path: the
+        same set as intersecting with the rotated patch in global coordinates). Crossings and
+        boundaries: the baseline's chain in each sample's `patches` entry (`rings`; default
+        `PatchPose.of_frame`, the same rectangle up to rounding). With `frame_names` (the
+        frames' sample ids, named in errors) the centerlines follow the other classes; the
+        index must then have been built with `centerlines=True`.
         """
         if not frames:
             return []
@@ -194,80 +168,70 @@ class MapIndex:
             if self.centerlines is None:
                 raise ValueError("this MapIndex was built without centerlines")
             lanes = self.centerlines.centerlines_many(frames, roi, frame_names)
-        patches = np.asarray([frame.patch(roi) for frame in frames], dtype=object)
-        frame_of_hit, hits = self.tree.query(patches, predicate="intersects")
-        order = np.lexsort((hits, frame_of_hit))
-        frame_of_hit, hits = frame_of_hit[order], hits[order]
-        bounds = np.searchsorted(frame_of_hit, np.arange(len(frames) + 1))
-        moved = np.empty(len(hits), dtype=object)
-        for i, frame in enumerate(frames):
-            moved[bounds[i] : bounds[i + 1]] = frame.to_frame(
-                self.geoms[hits[bounds[i] : bounds[i + 1]]]
-            )
-        layer = self.layer[hits]
-        records = layer != Layer.BOUNDARY
-        clipped = np.empty(len(hits), dtype=object)
-        clipped[records] = shapely.clip_by_rect(moved[records], *roi)
-        # The rectangle clip may return invalid polygons in rare cases: redo those exactly.
-        invalid = records & ~shapely.is_valid(clipped)
-        if invalid.any():
-            clipped[invalid] = shapely.intersection(moved[invalid], shapely.box(*roi))
-        x_min, y_min, x_max, y_max = roi
-        clipped[~records] = shapely.clip_by_rect(
-            moved[~records],
-            x_min + ROI_MARGIN,
-            y_min + ROI_MARGIN,
-            x_max - ROI_MARGIN,
-            y_max - ROI_MARGIN,
-        )
+        if patches is None:
+            patches = [PatchPose.of_frame(frame) for frame in frames]
+        dividers = self._dividers_many(frames, roi)
+        rings = self._rings_many(patches, roi)
         return [
-            self._sample_instances(
-                clipped[bounds[i] : bounds[i + 1]],
-                layer[bounds[i] : bounds[i + 1]],
-                self.ring[hits[bounds[i] : bounds[i + 1]]],
-                roi,
-            )
+            [_instance(MapClass.DIVIDER, coords) for coords in dividers[i]]
+            + rings[i]
             + [_instance(MapClass.CENTERLINE, coords) for coords in lanes[i]]
             for i in range(len(frames))
         ]
 
-    @staticmethod
-    def _sample_instances(
-        clipped: np.ndarray, layer: np.ndarray, ring: np.ndarray, roi: Roi
-    ) -> list[MapInstance]:
-        result = [
-            _instance(MapClass.DIVIDER, coords)
-            for coords in line_parts(list(clipped[layer == Layer.DIVIDER]))
-        ]
-        crossings = clipped[layer == Layer.PED_CROSSING]
-        if len(crossings):
-            union = crossings[0] if len(crossings) == 1 else shapely.union_all(crossings)
-            outlines = polygon_outlines(union, roi_box(roi, ROI_MARGIN), exterior_cw=True)
-            result.extend(_instance(MapClass.PED_CROSSING, coords) for coords in outlines)
-        chunks = layer == Layer.BOUNDARY
-        if chunks.any():
-            outlines = _merge_rings(clipped[chunks], ring[chunks])
-            result.extend(_instance(MapClass.BOUNDARY, coords) for coords in outlines)
+    def _dividers_many(self, frames: Sequence[Frame], roi: Roi) -> list[list[np.ndarray]]:
+        patches = np.asarray([frame.patch(roi) for frame in frames], dtype=object)
+        frame_of_hit, hits = _sorted_hits(self.divider_tree, patches)
+        bounds = np.searchsorted(frame_of_hit, np.arange(len(frames) + 1))
+        moved = np.empty(len(hits), dtype=object)
+        for i, frame in enumerate(frames):
+            moved[bounds[i] : bounds[i + 1]] = frame.to_frame(
+                self.dividers[hits[bounds[i] : bounds[i + 1]]]
+            )
+        clipped = shapely.clip_by_rect(moved, *roi)
+        # The rectangle clip may return invalid geometries in rare cases: redo those exactly.
+        invalid = ~shapely.is_valid(clipped)
+        if invalid.any():
+            clipped[invalid] = shapely.intersection(moved[invalid], shapely.box(*roi))
+        return [line_parts(list(clipped[bounds[i] : bounds[i + 1]])) for i in range(len(frames))]
+
+    def _rings_many(self, patches: Sequence[PatchPose], roi: Roi) -> list[list[MapInstance]]:
+        """Per sample: its crossing lines (rule 2), then its boundary lines (rule 3)."""
+        count = len(patches)
+        polygons = np.asarray([patch.polygon(roi) for patch in patches], dtype=object)
+        frame_of_hit, hits = _sorted_hits(self.polygon_tree, polygons)
+        moved, kept = clip_to_patches(self.polygons[hits], frame_of_hit, patches, polygons)
+        frame_of = frame_of_hit[kept]
+        kind = self.layer[hits[kept]].astype(np.int64) - Layer.PED_CROSSING  # 0, 1, 2
+        # One union per (layer, frame) of its clipped records, in record order.
+        row = kind * count + frame_of
+        order = np.argsort(row, kind="stable")
+        unions = union_per_row(moved[order], row[order], 3 * count).reshape(3, count)
+        surfaces = shapely.union_all(unions[1:].T, axis=1)  # union([union(roads), union(lanes)])
+        crossing_frames = np.unique(frame_of[kind == 0])
+        surface_frames = np.unique(frame_of[kind > 0])
+        grown = shapely.box(*local_box(roi, ROI_MARGIN))
+        shrunk = shapely.box(*local_box(roi, -ROI_MARGIN))
+        lines, owner = outline_lines(
+            np.concatenate([unions[0, crossing_frames], surfaces[surface_frames]]),
+            np.array([grown] * len(crossing_frames) + [shrunk] * len(surface_frames)),
+        )
+        frame_of_line = np.concatenate([crossing_frames, surface_frames])[owner]
+        is_crossing = owner < len(crossing_frames)
+        coords, line_of = shapely.get_coordinates(lines, return_index=True)
+        coords = to_gt_frame(coords)
+        result: list[list[MapInstance]] = [[] for _ in patches]
+        for i, span in enumerate(groups(line_of, len(lines))):
+            class_id = MapClass.PED_CROSSING if is_crossing[i] else MapClass.BOUNDARY
+            result[frame_of_line[i]].append(_instance(class_id, coords[span]))
         return result
 
 
-def _merge_rings(clipped: np.ndarray, ring: np.ndarray) -> list[np.ndarray]:
-    """Boundary lines from the clipped map-wide outline chunks: merge per ring, explode.
-
-    The outline of union(clipped polygons) inside the ROI shrunk by ROI_MARGIN is the map-wide
-    outline inside it (the patch's own edges lie outside the shrunk box), so the oriented
-    map-wide rings clipped to it are the rule's lines; a ring's pieces are line-merged
-    (directed, keeping the orientation), as the rule merges each ring's clipped parts.
-    """
-    result: list[np.ndarray] = []
-    starts = np.flatnonzero(np.r_[True, ring[1:] != ring[:-1]])
-    for begin, end in zip(starts, [*starts[1:], len(ring)], strict=True):
-        pieces = line_parts(list(clipped[begin:end]))
-        if len(pieces) > 1:
-            merged = shapely.line_merge(shapely.MultiLineString(pieces), directed=True)
-            pieces = line_parts(merged)
-        result.extend(pieces)
-    return result
+def _sorted_hits(tree: shapely.STRtree, patches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(frame, record) of every record truly intersecting a frame's patch, sorted."""
+    frame_of_hit, hits = tree.query(patches, predicate="intersects")
+    order = np.lexsort((hits, frame_of_hit))
+    return frame_of_hit[order], hits[order]
 
 
 def _instance(class_id: MapClass, coords: np.ndarray) -> MapInstance:

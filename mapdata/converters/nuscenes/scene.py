@@ -17,6 +17,7 @@ import numpy as np
 from nuscenes.nuscenes import NuScenes
 
 from mapdata.converters.nuscenes.maps import load_map_index
+from mapdata.converters.nuscenes.rings import PatchPose
 from mapdata.converters.nuscenes.tables import CAMERAS, pose_matrix
 from mapdata.errors import InputError
 from mapdata.geometry import Frame
@@ -83,8 +84,10 @@ class SceneReader:
             token=data_token,
         )
 
-    def _poses(self, token: str) -> tuple[np.ndarray, np.ndarray] | Discard:
-        """(global_from_ego, ego_from_lidar) of a sample, or its discard (a sensor missing)."""
+    def _poses(self, token: str, origin: str) -> tuple[np.ndarray, np.ndarray, PatchPose] | Discard:
+        """(global_from_ego, ego_from_lidar, the baseline's patch) of a sample, or its discard
+        (a sensor missing). The patch's floats come from the records as the baseline's own
+        (pyquaternion) arithmetic gives them; `origin` picks lidar or ego."""
         sample = self.nusc.get("sample", token)
         if LIDAR not in sample["data"]:
             return Discard(token, DiscardReason.MISSING_LIDAR)
@@ -94,22 +97,25 @@ class SceneReader:
         pose = self.nusc.get("ego_pose", lidar["ego_pose_token"])
         global_from_ego = pose_matrix(pose, self._poses_path)
         ego_from_lidar, _ = self._calibration(lidar["calibrated_sensor_token"])
-        return global_from_ego, ego_from_lidar
+        calibration = self.nusc.get("calibrated_sensor", lidar["calibrated_sensor_token"])
+        return global_from_ego, ego_from_lidar, PatchPose.from_records(pose, calibration, origin)
 
     def convert(self, tokens: list[str], config: GTConfig) -> list[MapSample | Discard]:
         """The samples `tokens`, in that order; the map GT of all of them in one index call."""
-        poses = [self._poses(token) for token in tokens]
+        poses = [self._poses(token, config.origin) for token in tokens]
         posed = [(t, p) for t, p in zip(tokens, poses, strict=True) if not isinstance(p, Discard)]
-        frames = [Frame.from_pose(g_e, config.origin, e_l) for _, (g_e, e_l) in posed]
+        frames = [Frame.from_pose(g_e, config.origin, e_l) for _, (g_e, e_l, _) in posed]
+        patches = [patch for _, (_, _, patch) in posed]
         ids = [t for t, _ in posed]
         names = ids if config.has_centerline else None
-        found = dict(zip(ids, self.index.instances_many(frames, config.roi, names), strict=True))
+        instances = self.index.instances_many(frames, config.roi, names, patches)
+        found = dict(zip(ids, instances, strict=True))
         results: list[MapSample | Discard] = []
         for token, pose in zip(tokens, poses, strict=True):
             if isinstance(pose, Discard):
                 results.append(pose)
             else:
-                results.append(self._sample(token, *pose, found[token], config))
+                results.append(self._sample(token, *pose[:2], found[token], config))
         return results
 
     def _sample(
