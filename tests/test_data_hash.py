@@ -18,10 +18,12 @@ from tests.reference.hashing import cache_data_hash
 
 # Pinned from main at 8aaee6f (before the layout refactor of issue 13).
 AV2_FIXTURE_HASH = "24c90cc2bfabe5249c65c2d6efa8358b55da97dc584bdc2ba050b59370f63db8"
-NUSCENES_SYNTHETIC_HASH = "a1b8e86babc9e9bea230bb1be47e8276135571862c34d04dd310a76bfaaa3ecd"
+# Re-pinned at issue 21 (crossing and boundary vertex sequences of the baseline's chain).
+NUSCENES_SYNTHETIC_HASH = "fac1a415d087c6d7061232aba2db23c1ead8f660cf815f7d7bd4222ab24b957b"
 AV2_SYNTHETIC_HASH = "f6d5de69f723784708fac75b3e0b9c2c84f05841855bc78ec27d44350ab6083b"
-# Pinned from main at 584ab39 (before the batched centerline chaining of issue 15).
-NUSCENES_CENTERLINE_HASH = "c0dbdb2650385b1b1a535b8b771096472caf131993f6dff8f32463f05f5d600d"
+# Pinned from main at 584ab39 (before the batched centerline chaining of issue 15), re-pinned
+# at issue 21 (crossing and boundary vertex sequences; centerlines and dividers unchanged).
+NUSCENES_CENTERLINE_HASH = "ce8f26d969b447c64b1d82de6fc9cb3330c8d1e0b46381e92a34ed06f560f59c"
 
 
 @pytest.mark.fixtures
