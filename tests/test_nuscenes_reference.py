@@ -2,9 +2,9 @@
 
 Same count per class, same order, every instance within 1 cm Chamfer of its counterpart, open
 lines running the same way. Chamfer here is between the polylines as curves (100 points by arc
-length on one, distance to the other curve), so a closed ring that starts at another vertex
-(an artefact of clipping/union order, irrelevant under the permutation-equivalent orderings)
-still matches exactly.
+length on one, distance to the other curve): this reference computes in the GT frame, where
+GEOS gives other ring vertex sequences than the baseline's chain; the sequences themselves are
+tested against the literal chain in test_nuscenes_rings.py.
 """
 
 from __future__ import annotations
@@ -159,8 +159,7 @@ def test_indexed_path_matches_reference_anywhere(
 
 def test_invalid_records_are_counted_not_used(city) -> None:
     _, index, _ = city
-    records = {k: v for k, v in index.skipped.items() if not k.startswith("boundary:")}
-    assert records == {"ped_crossing: invalid polygon": 1, "lane: invalid polygon": 1}
+    assert dict(index.skipped) == {"ped_crossing: invalid polygon": 1, "lane: invalid polygon": 1}
 
 
 def test_fixture_map_is_the_real_devkit_schema(city) -> None:

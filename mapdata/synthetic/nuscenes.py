@@ -22,7 +22,12 @@ import shapely
 
 from mapdata.converters.nuscenes.tables import CAMERAS, TABLES
 from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
-from mapdata.synthetic.nuscenes_roads import LANE_WIDTH, RoadNetwork, generate_network
+from mapdata.synthetic.nuscenes_roads import (
+    LANE_WIDTH,
+    RoadNetwork,
+    generate_network,
+    zero_area_gap_pairs,
+)
 
 LOCATIONS = (
     "singapore-onenorth",
@@ -195,6 +200,16 @@ def _invalid_polygons(net: RoadNetwork) -> dict[str, list[np.ndarray]]:
     return {"ped_crossing": [bowtie], "lane": [flat]}
 
 
+def _extra_polygons(
+    net: RoadNetwork, invalid_polygons: bool, zero_area_rings: bool
+) -> dict[str, list[np.ndarray]] | None:
+    """The opt-in records appended to the map's layers (None when there are none)."""
+    extra = _invalid_polygons(net) if invalid_polygons else {}
+    if zero_area_rings:
+        extra["road_segment"] = zero_area_gap_pairs(net)
+    return extra or None
+
+
 def write_nuscenes(
     root: str | Path,
     *,
@@ -208,6 +223,7 @@ def write_nuscenes(
     placeholder_files: bool = True,
     invalid_polygons: bool = False,
     lane_connectors: bool = False,
+    zero_area_rings: bool = False,
 ) -> SyntheticNuScenes:
     """Write a synthetic nuScenes dataset under `root`.
 
@@ -218,6 +234,9 @@ def write_nuscenes(
     `lane_connectors` gives the lanes arcline paths along their centrelines and adds lane
     connectors with connectivity (the centerline class's input), drawn from a separate token
     stream: every other record, and so the three-class GT, stays the same.
+    `zero_area_rings` adds, beside every road, two road segments whose union encloses a hole of
+    about 5e-7 m² (`nuscenes_roads.zero_area_gap_pairs`): a zero-area boundary ring (GT_SPEC
+    nuScenes rule 3 keeps it). Records after them get other tokens.
     """
     root = Path(root)
     tokens = TokenSource(np.random.default_rng([seed, 1]))
@@ -259,7 +278,7 @@ def write_nuscenes(
         net = generate_network(np.random.default_rng([seed, 2, index]), grid)
         networks[location] = net
         drivable = _drivable(net)
-        extra = _invalid_polygons(net) if invalid_polygons else None
+        extra = _extra_polygons(net, invalid_polygons, zero_area_rings)
         connector_tokens = TokenSource(np.random.default_rng([seed, 4, index]))
         document = build_map_json(
             net, tokens, drivable, extra, connector_tokens if lane_connectors else None

@@ -186,3 +186,34 @@ def _add_road(
         ends, ends_normal = _at(road.centerline, cum, np.array([s0, s1]))
         for right, left in pieces:
             net.ped_crossings.append(_strip(ends, ends_normal, left, right))
+
+
+ZERO_AREA_GAP = 1e-6  # m: depth of the notch; its triangle is 0.5 * 1 m * 1e-6 m = 5e-7 m²
+GAP_SIDE = 3.0  # m: side of each of the two squares
+
+
+def zero_area_gap_pairs(net: RoadNetwork) -> list[np.ndarray]:
+    """Per road, two off-road squares beside its middle whose union encloses a zero-area hole.
+
+    Squares A and B share their lateral edge (the same vertices in both), except for a 1 m
+    stretch in its middle where B's edge has a notch ZERO_AREA_GAP deep: the union is one
+    polygon with a triangular hole of 5e-7 m² (a 4-vertex ring), the kind of ring GEOS's union
+    leaves between polygons whose edges almost coincide. The squares lie 1 to 4 m beyond the
+    road's left edge, so a sample on the road sees them. Returns the exteriors, A then B per
+    road, in road order.
+    """
+    exteriors: list[np.ndarray] = []
+    for road in net.roads:
+        cum = _arc_length(road.centerline)
+        (point,), (normal,) = _at(road.centerline, cum, np.array([cum[-1] / 2]))
+        tangent = np.array([normal[1], -normal[0]])
+        near, far = road.half_width + 1.0, road.half_width + 1.0 + GAP_SIDE
+        low, high = (near + far) / 2 - 0.5, (near + far) / 2 + 0.5
+        edge = [(0.0, near), (0.0, low), (0.0, high), (0.0, far)]
+        square_a = [(-GAP_SIDE, near), *edge, (-GAP_SIDE, far)]
+        notch = (ZERO_AREA_GAP, (near + far) / 2)
+        square_b = [(GAP_SIDE, near), (GAP_SIDE, far), edge[3], edge[2], notch, edge[1], edge[0]]
+        for local in (square_a, square_b):
+            along, across = np.array(local).T
+            exteriors.append(point + along[:, None] * tangent + across[:, None] * normal)
+    return exteriors

@@ -12,8 +12,10 @@ LineString part is an instance. All of it in the patch frame (x right, y forward
 result is relabelled to the GT frame, (x_fwd, y_left) = (y, −x).
 
 It shares no code with mapdata on purpose; one deviation from the baseline: results the
-baseline cannot take apart (a point left by an intersection, an empty union) are skipped
-instead of raising.
+baseline cannot take apart are skipped or taken apart instead of raising (a point left by a
+ring ∩ box, an empty union, a union that is a GeometryCollection: GEOS gives one when a hole's
+edge lies exactly on the patch border, polygon ∩ patch then holding a collapsed line; its
+polygons are kept).
 """
 
 from __future__ import annotations
@@ -88,6 +90,8 @@ def _rings_to_lines(union: BaseGeometry, local_patch: Polygon) -> list[np.ndarra
     """The baseline's ring step: exteriors clockwise, then holes counter-clockwise; cut; merge."""
     if union.is_empty:
         return []
+    if union.geom_type == "GeometryCollection":  # the deviation: its polygons
+        union = MultiPolygon([part for part in union.geoms if isinstance(part, Polygon)])
     if union.geom_type != "MultiPolygon":
         union = MultiPolygon([union])
     exteriors = [poly.exterior for poly in union.geoms]

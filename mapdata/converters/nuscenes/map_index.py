@@ -15,24 +15,16 @@ from __future__ import annotations
 import logging
 from collections import Counter
 from collections.abc import Sequence
-from enum import IntEnum
 
 import numpy as np
 import shapely
 from nuscenes.map_expansion.map_api import NuScenesMap
 
 from mapdata.converters.nuscenes.centerline_index import CenterlineIndex
-from mapdata.converters.nuscenes.rings import (
-    PatchPose,
-    clip_to_patches,
-    local_box,
-    outline_lines,
-    to_gt_frame,
-    union_per_row,
-)
+from mapdata.converters.nuscenes.rings import PatchPose, RingIndex, sorted_hits
 from mapdata.errors import InputError
 from mapdata.geometry import Frame, line_parts
-from mapdata.geometry_batch import ROI_MARGIN, Roi, groups
+from mapdata.geometry_batch import Roi
 from mapdata.types import MapClass, MapInstance
 
 LOGGER = logging.getLogger(__name__)
@@ -110,19 +102,11 @@ def _dividers(nmap: NuScenesMap, nodes: NodeTable, skipped: Counter[str]) -> lis
     return list(shapely.linestrings(nodes.xy[np.concatenate(rows)], indices=line_of_vertex))
 
 
-class Layer(IntEnum):
-    """Which rule a polygon record feeds; the polygon layers share one STRtree, in this order."""
-
-    PED_CROSSING = 1
-    ROAD_SEGMENT = 2
-    LANE = 3
-
-
 class MapIndex:
     """The GT-relevant records of one nuScenes map, indexed for per-sample patch queries.
 
-    Dividers in one STRtree, the polygon layers (crossings, road segments, lanes) in another,
-    each layer in map-file order, so sorted STRtree hits come in the rules' order.
+    Dividers in one STRtree (in map-file order, so sorted hits come in the rule's order), the
+    polygon layers of rules 2 and 3 in a `RingIndex`.
     """
 
     def __init__(self, nmap: NuScenesMap, centerlines: bool = False) -> None:
@@ -131,16 +115,11 @@ class MapIndex:
         self.skipped: Counter[str] = Counter()
         self.dividers = np.asarray(_dividers(nmap, nodes, self.skipped), dtype=object)
         self.divider_tree = shapely.STRtree(self.dividers)
-        by_layer = {
-            Layer.PED_CROSSING: _polygons(nmap, "ped_crossing", nodes, self.skipped),
-            Layer.ROAD_SEGMENT: _polygons(nmap, "road_segment", nodes, self.skipped),
-            Layer.LANE: _polygons(nmap, "lane", nodes, self.skipped),
-        }
-        self.polygons = np.asarray([g for layer in Layer for g in by_layer[layer]], dtype=object)
-        self.layer = np.concatenate(
-            [np.full(len(by_layer[layer]), layer, dtype=np.int8) for layer in Layer]
+        self.rings = RingIndex(
+            _polygons(nmap, "ped_crossing", nodes, self.skipped),
+            _polygons(nmap, "road_segment", nodes, self.skipped),
+            _polygons(nmap, "lane", nodes, self.skipped),
         )
-        self.polygon_tree = shapely.STRtree(self.polygons)
         for reason, count in sorted(self.skipped.items()):
             LOGGER.warning("map %s: skipped %d records: %s", nmap.map_name, count, reason)
 
@@ -171,17 +150,17 @@ class MapIndex:
         if patches is None:
             patches = [PatchPose.of_frame(frame) for frame in frames]
         dividers = self._dividers_many(frames, roi)
-        rings = self._rings_many(patches, roi)
+        rings = self.rings.lines_many(patches, roi)
         return [
             [_instance(MapClass.DIVIDER, coords) for coords in dividers[i]]
-            + rings[i]
+            + [_instance(class_id, coords) for class_id, coords in rings[i]]
             + [_instance(MapClass.CENTERLINE, coords) for coords in lanes[i]]
             for i in range(len(frames))
         ]
 
     def _dividers_many(self, frames: Sequence[Frame], roi: Roi) -> list[list[np.ndarray]]:
         patches = np.asarray([frame.patch(roi) for frame in frames], dtype=object)
-        frame_of_hit, hits = _sorted_hits(self.divider_tree, patches)
+        frame_of_hit, hits = sorted_hits(self.divider_tree, patches)
         bounds = np.searchsorted(frame_of_hit, np.arange(len(frames) + 1))
         moved = np.empty(len(hits), dtype=object)
         for i, frame in enumerate(frames):
@@ -194,44 +173,6 @@ class MapIndex:
         if invalid.any():
             clipped[invalid] = shapely.intersection(moved[invalid], shapely.box(*roi))
         return [line_parts(list(clipped[bounds[i] : bounds[i + 1]])) for i in range(len(frames))]
-
-    def _rings_many(self, patches: Sequence[PatchPose], roi: Roi) -> list[list[MapInstance]]:
-        """Per sample: its crossing lines (rule 2), then its boundary lines (rule 3)."""
-        count = len(patches)
-        polygons = np.asarray([patch.polygon(roi) for patch in patches], dtype=object)
-        frame_of_hit, hits = _sorted_hits(self.polygon_tree, polygons)
-        moved, kept = clip_to_patches(self.polygons[hits], frame_of_hit, patches, polygons)
-        frame_of = frame_of_hit[kept]
-        kind = self.layer[hits[kept]].astype(np.int64) - Layer.PED_CROSSING  # 0, 1, 2
-        # One union per (layer, frame) of its clipped records, in record order.
-        row = kind * count + frame_of
-        order = np.argsort(row, kind="stable")
-        unions = union_per_row(moved[order], row[order], 3 * count).reshape(3, count)
-        surfaces = shapely.union_all(unions[1:].T, axis=1)  # union([union(roads), union(lanes)])
-        crossing_frames = np.unique(frame_of[kind == 0])
-        surface_frames = np.unique(frame_of[kind > 0])
-        grown = shapely.box(*local_box(roi, ROI_MARGIN))
-        shrunk = shapely.box(*local_box(roi, -ROI_MARGIN))
-        lines, owner = outline_lines(
-            np.concatenate([unions[0, crossing_frames], surfaces[surface_frames]]),
-            np.array([grown] * len(crossing_frames) + [shrunk] * len(surface_frames)),
-        )
-        frame_of_line = np.concatenate([crossing_frames, surface_frames])[owner]
-        is_crossing = owner < len(crossing_frames)
-        coords, line_of = shapely.get_coordinates(lines, return_index=True)
-        coords = to_gt_frame(coords)
-        result: list[list[MapInstance]] = [[] for _ in patches]
-        for i, span in enumerate(groups(line_of, len(lines))):
-            class_id = MapClass.PED_CROSSING if is_crossing[i] else MapClass.BOUNDARY
-            result[frame_of_line[i]].append(_instance(class_id, coords[span]))
-        return result
-
-
-def _sorted_hits(tree: shapely.STRtree, patches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(frame, record) of every record truly intersecting a frame's patch, sorted."""
-    frame_of_hit, hits = tree.query(patches, predicate="intersects")
-    order = np.lexsort((hits, frame_of_hit))
-    return frame_of_hit[order], hits[order]
 
 
 def _instance(class_id: MapClass, coords: np.ndarray) -> MapInstance:

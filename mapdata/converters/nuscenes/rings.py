@@ -25,7 +25,15 @@ from pyquaternion import Quaternion
 from shapely import affinity
 
 from mapdata.geometry import Frame
-from mapdata.geometry_batch import MULTILINESTRING, POLYGON, Roi, groups, line_parts
+from mapdata.geometry_batch import (
+    MULTILINESTRING,
+    POLYGON,
+    ROI_MARGIN,
+    Roi,
+    groups,
+    line_parts,
+)
+from mapdata.types import MapClass
 
 
 @dataclass(frozen=True)
@@ -179,3 +187,61 @@ def outline_lines(unions: np.ndarray, boxes: np.ndarray) -> tuple[np.ndarray, np
 def to_gt_frame(coords: np.ndarray) -> np.ndarray:
     """Patch-frame [K, 2] coordinates to the GT frame: (x_fwd, y_left) = (y, −x), exactly."""
     return np.stack([coords[:, 1], -coords[:, 0]], axis=1)
+
+
+def sorted_hits(tree: shapely.STRtree, patches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(frame, record) of every record truly intersecting a frame's patch, sorted."""
+    frame_of_hit, hits = tree.query(patches, predicate="intersects")
+    order = np.lexsort((hits, frame_of_hit))
+    return frame_of_hit[order], hits[order]
+
+
+class RingIndex:
+    """The valid polygons of rules 2 and 3 (crossings, road segments, lanes, each in map-file
+    order) in one STRtree; `lines_many` runs the chain for many samples at once."""
+
+    CROSSING, ROAD, LANE = 0, 1, 2
+
+    def __init__(
+        self,
+        crossings: Sequence[shapely.Polygon],
+        roads: Sequence[shapely.Polygon],
+        lanes: Sequence[shapely.Polygon],
+    ) -> None:
+        layers = (crossings, roads, lanes)
+        self.polygons = np.asarray([p for layer in layers for p in layer], dtype=object)
+        self.kind = np.repeat(np.arange(3), [len(layer) for layer in layers])
+        self.tree = shapely.STRtree(self.polygons)
+
+    def lines_many(
+        self, patches: Sequence[PatchPose], roi: Roi
+    ) -> list[list[tuple[MapClass, np.ndarray]]]:
+        """Per sample: its crossing lines (rule 2), then its boundary lines (rule 3), [K, 2]
+        in the GT frame, in the baseline's order."""
+        count = len(patches)
+        polygons = np.asarray([patch.polygon(roi) for patch in patches], dtype=object)
+        frame_of_hit, hits = sorted_hits(self.tree, polygons)
+        moved, kept = clip_to_patches(self.polygons[hits], frame_of_hit, patches, polygons)
+        frame_of, kind = frame_of_hit[kept], self.kind[hits[kept]]
+        # One union per (layer, frame) of its clipped records, in record order.
+        row = kind * count + frame_of
+        order = np.argsort(row, kind="stable")
+        unions = union_per_row(moved[order], row[order], 3 * count).reshape(3, count)
+        surfaces = shapely.union_all(unions[1:].T, axis=1)  # union([union(roads), union(lanes)])
+        crossing_frames = np.unique(frame_of[kind == self.CROSSING])
+        surface_frames = np.unique(frame_of[kind != self.CROSSING])
+        grown = shapely.box(*local_box(roi, ROI_MARGIN))
+        shrunk = shapely.box(*local_box(roi, -ROI_MARGIN))
+        lines, owner = outline_lines(
+            np.concatenate([unions[self.CROSSING, crossing_frames], surfaces[surface_frames]]),
+            np.array([grown] * len(crossing_frames) + [shrunk] * len(surface_frames)),
+        )
+        frame_of_line = np.concatenate([crossing_frames, surface_frames])[owner]
+        is_crossing = owner < len(crossing_frames)
+        coords, line_of = shapely.get_coordinates(lines, return_index=True)
+        coords = to_gt_frame(coords)
+        result: list[list[tuple[MapClass, np.ndarray]]] = [[] for _ in patches]
+        for i, span in enumerate(groups(line_of, len(lines))):
+            class_id = MapClass.PED_CROSSING if is_crossing[i] else MapClass.BOUNDARY
+            result[frame_of_line[i]].append((class_id, coords[span]))
+        return result
