@@ -20,7 +20,10 @@ from tests.reference.hashing import cache_data_hash
 AV2_FIXTURE_HASH = "24c90cc2bfabe5249c65c2d6efa8358b55da97dc584bdc2ba050b59370f63db8"
 # Re-pinned at issue 21 (crossing and boundary vertex sequences of the baseline's chain).
 NUSCENES_SYNTHETIC_HASH = "fac1a415d087c6d7061232aba2db23c1ead8f660cf815f7d7bd4222ab24b957b"
-AV2_SYNTHETIC_HASH = "f6d5de69f723784708fac75b3e0b9c2c84f05841855bc78ec27d44350ab6083b"
+# Re-pinned by issue 21 (item 5): the synthetic logs gained a pose row at every lidar and camera
+# timestamp and the converter takes it, instead of the nearest stream row up to 2.5 ms away:
+# the 12 samples' poses move by <= 1 cm, so all 60 instances (<= 1 cm) and the 84 camera poses.
+AV2_SYNTHETIC_HASH = "96ffdd1ed5260fd13c9efab05de9e107cb861c740cabee34dbf88ec57ebf3f38"
 # Pinned from main at 584ab39 (before the batched centerline chaining of issue 15), re-pinned
 # at issue 21 (crossing and boundary vertex sequences; centerlines and dividers unchanged).
 NUSCENES_CENTERLINE_HASH = "ce8f26d969b447c64b1d82de6fc9cb3330c8d1e0b46381e92a34ed06f560f59c"

@@ -2,9 +2,20 @@
 
     evaluate_map --gt CACHE_DIR --pred PRED.parquet [--thresholds 0.2,0.5,1.0,1.5]
                  [--json OUT] [--workers N] [--interval K] [--interval-scope split|scene]
-                 [--classes divider,ped_crossing,boundary]
+                 [--classes divider,ped_crossing,boundary] [--dims 2|3]
+                 [--protocol maptr|streammapnet] [--raster-iou [--raster-min-score S]]
+                 [--by-leakage [--leak-distance M]]
 
 Prints a table (AP per class per threshold, mAP_1, mAP_2) and writes the JSON of DESIGN.md.
+`--protocol` picks the scoring (mapdata/eval/protocols/*.json; default maptr, GT_SPEC's):
+streammapnet resamples to 200 points and takes one mAP over thresholds set by the cache's ROI
+(a ROI it has none for exits 2). `--raster-iou` adds the per-class IoU of the rasterized
+predictions against the cache's masks; `--by-leakage` adds the APs of leaking and
+non-leaking samples (the cache's nearest_train_m below / not below --leak-distance; a cache
+without it exits 2, before the evaluation).
+Distances are 3D (x, y, z; the baseline's AV2 3D protocol) when the predictions are 3D and
+the GT cache is (some z != 0), else 2D; one note says which and why; `--dims` overrides
+(`--dims 3` needs 3D predictions); the JSON records the dims used.
 Scores every class of the GT cache (its config's classes; four with centerlines), mAP over
 those; a prediction of a class the cache lacks exits 2 naming it. `--classes` scores only
 the named classes (each must be in the cache) and ignores the predictions of every other
@@ -12,6 +23,7 @@ class (one note with their counts by class).
 Predictions for cache frames outside the --interval selection are ignored (one note); GT
 frames without predictions count as missed (one warning with their count); an empty GT cache,
 a predictions file without rows, or predictions for frames not in the cache exit 2.
+`--json` must name a writable file (not a directory, in an existing directory): checked first.
 Exit codes: 0 done, 1 failed, 2 bad arguments or bad input.
 """
 
@@ -19,15 +31,27 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import InputError
-from mapdata.eval import DEFAULT_THRESHOLDS, evaluate
-from mapdata.eval.gt import read_gt
-from mapdata.eval.predictions import read_predictions
+from mapdata.eval import evaluate
+from mapdata.eval.ap import EvalResult
+from mapdata.eval.gt import GTSelection, cache_config, read_gt, read_nearest_train
+from mapdata.eval.leakage import (
+    DEFAULT_LEAK_DISTANCE_M,
+    LeakageParts,
+    evaluate_parts,
+    split_by_leakage,
+)
+from mapdata.eval.predictions import predictions_dims, read_predictions
+from mapdata.eval.protocol import PROTOCOLS, ProtocolError, Scoring, load_protocol
+from mapdata.eval.raster_iou import check_per_class_masks, raster_iou
 from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
 from mapdata.types import ALL_CLASS_NAMES
 
@@ -65,8 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--thresholds",
         type=parse_thresholds,
-        default=DEFAULT_THRESHOLDS,
-        help="AP columns in metres (default 0.2,0.5,1.0,1.5); mAP_1/mAP_2 use their own sets",
+        default=None,
+        help="AP columns in metres (default: the protocol's, 0.2,0.5,1.0,1.5 for maptr); "
+        "its mean APs use their own sets",
     )
     parser.add_argument("--json", type=Path, default=None, help="write the result JSON here")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
@@ -90,6 +115,48 @@ def build_parser() -> argparse.ArgumentParser:
         help="score only these classes (comma-separated, each in the GT cache; mAP over them) "
         "and ignore predictions of any other class; default: every class of the GT cache",
     )
+    parser.add_argument(
+        "--dims",
+        type=int,
+        choices=(2, 3),
+        default=None,
+        help="2: Chamfer distance over x, y; 3: over x, y, z (lines resampled by 2D arc length, "
+        "z interpolated; needs 3D predictions); default: 3 for 3D predictions on a GT cache "
+        "with z, else 2",
+    )
+    parser.add_argument(
+        "--protocol",
+        choices=PROTOCOLS,
+        default="maptr",
+        help="maptr (default): 100 points, mAP_1 and mAP_2; streammapnet: 200 points, one mAP "
+        "over 0.5/1.0/1.5 m (60 x 30 m ROI) or 1.0/1.5/2.0 m (100 x 50 m)",
+    )
+    parser.add_argument(
+        "--raster-iou",
+        action="store_true",
+        help="also report the per-class IoU of the rasterized predictions against the "
+        "cache's masks (HDMapNet's IoU)",
+    )
+    parser.add_argument(
+        "--raster-min-score",
+        type=float,
+        default=None,
+        help="with --raster-iou: draw only predictions scoring at least this (default: all, "
+        "as HDMapNet draws every predicted line)",
+    )
+    parser.add_argument(
+        "--by-leakage",
+        action="store_true",
+        help="also report AP for leaking and non-leaking samples separately (the cache's "
+        "nearest_train_m, from prepare_* --nearest-train)",
+    )
+    parser.add_argument(
+        "--leak-distance",
+        type=float,
+        default=DEFAULT_LEAK_DISTANCE_M,
+        help="with --by-leakage: a sample leaks when nearest_train_m is below this many "
+        "metres (default 5)",
+    )
     return parser
 
 
@@ -101,9 +168,37 @@ def main(argv: list[str] | None = None) -> int:
                 f"evaluate_map: --{name} must be >= 1, got {getattr(args, name)}", file=sys.stderr
             )
             return 2
+    problem = _bad_option_values(args)
+    if problem:
+        print(f"evaluate_map: {problem}", file=sys.stderr)
+        return 2
+    if args.json is not None:
+        problem = _unwritable(args.json)
+        if problem:
+            print(f"evaluate_map: bad --json {args.json}: {problem}", file=sys.stderr)
+            return 2
     started = time.perf_counter()
     try:
+        config = cache_config(args.gt)
+        if args.raster_iou:
+            check_per_class_masks(config, args.gt)
+        try:
+            scoring = load_protocol(args.protocol).scoring(config.roi)
+        except ProtocolError as error:
+            raise InputError(args.gt, None, f"--protocol {args.protocol}: {error}") from None
+        leakage = None
+        if args.by_leakage:
+            distances = read_nearest_train(
+                args.gt, interval=args.interval, interval_scope=args.interval_scope
+            )
+            leakage = split_by_leakage(distances, args.leak_distance, str(args.gt))
+        pred_dims = predictions_dims(args.pred)
+        if args.dims == 3 and pred_dims == 2:
+            raise InputError(
+                args.pred, None, "--dims 3 needs 3D predictions; this file's points are x, y"
+            )
         gt = read_gt(args.gt, interval=args.interval, interval_scope=args.interval_scope)
+        dims = _scoring_dims(args.dims, pred_dims, gt)
         aligned = align_predictions(gt, read_predictions(args.pred), str(args.gt), str(args.pred))
         classes = _scored_classes(args.classes, gt.classes, str(args.gt))
         predictions = aligned.predictions
@@ -141,24 +236,142 @@ def main(argv: list[str] | None = None) -> int:
             progress=True,
             gt_source=str(args.gt),
             pred_source=str(args.pred),
+            dims=dims,
+            scoring=scoring,
         )
+        document = result.to_json_dict()
+        document.update(_extra_results(args, gt, predictions, classes, dims, scoring, leakage))
     except InputError as error:
         print(f"evaluate_map: bad input: {error}", file=sys.stderr)
         return 2
     print(result.table())
+    _print_extras(document)
     if args.json is not None:
         try:
-            args.json.write_text(json.dumps(result.to_json_dict(), indent=2) + "\n")
+            args.json.write_text(json.dumps(document, indent=2) + "\n")
         except OSError as error:
             print(f"evaluate_map: cannot write {args.json}: {error}", file=sys.stderr)
             return 1
     seconds = time.perf_counter() - started
     print(
         f"evaluated {result.num_samples} samples, {sum(result.num_pred.values())} predictions "
-        f"against {sum(result.num_gt.values())} GT in {seconds:.1f} s: "
-        f"mAP_1 {result.mAP_1:.4f}, mAP_2 {result.mAP_2:.4f}"
+        f"against {sum(result.num_gt.values())} GT in {result.dims}D in {seconds:.1f} s: "
+        f"{result.summary()}"
     )
     return 0
+
+
+def _bad_option_values(args: argparse.Namespace) -> str | None:
+    """The problem with --leak-distance / --raster-min-score, or None."""
+    if not (0.0 < args.leak_distance < float("inf")):
+        return f"--leak-distance must be finite metres > 0, got {args.leak_distance}"
+    if args.raster_min_score is not None and not args.raster_iou:
+        return "--raster-min-score needs --raster-iou"
+    if args.raster_min_score is not None and not math.isfinite(args.raster_min_score):
+        return f"--raster-min-score must be finite, got {args.raster_min_score}"
+    return None
+
+
+def _extra_results(
+    args: argparse.Namespace,
+    gt: GTSelection,
+    predictions: dict,
+    classes: tuple[str, ...],
+    dims: int,
+    scoring: Scoring,
+    leakage: LeakageParts | None,
+) -> dict:
+    """The JSON's `"by_leakage"` (each part scored as the whole is) and `"raster_iou"`, as
+    asked for."""
+    extras: dict = {}
+    if leakage is not None:
+
+        def evaluate_part(part_gt: dict, part_pred: dict) -> EvalResult:
+            return evaluate(
+                part_gt,
+                part_pred,
+                args.thresholds,
+                classes=classes,
+                workers=args.workers,
+                gt_source=str(args.gt),
+                pred_source=str(args.pred),
+                dims=dims,
+                scoring=scoring,
+            )
+
+        extras["by_leakage"] = evaluate_parts(
+            gt.frames, predictions, leakage, args.leak_distance, evaluate_part
+        )
+    if args.raster_iou:
+        extras["raster_iou"] = raster_iou(
+            args.gt,
+            predictions,
+            classes,
+            interval=args.interval,
+            interval_scope=args.interval_scope,
+            min_score=args.raster_min_score,
+        )
+    return extras
+
+
+def _print_extras(document: dict) -> None:
+    """The --by-leakage and --raster-iou lines under the table."""
+    by_leakage = document.get("by_leakage")
+    if by_leakage is not None:
+        distance = by_leakage["leak_distance_m"]
+        for part, label in (("leaking", "<"), ("non_leaking", ">=")):
+            count = by_leakage["num_samples"][part]
+            scored = by_leakage[part]
+            means = (
+                "no samples"
+                if scored is None
+                else ", ".join(f"{k} {v:.4f}" for k, v in scored.items() if k.startswith("mAP"))
+            )
+            print(f"{part} (nearest_train_m {label} {distance:g} m, {count} samples): {means}")
+    if "raster_iou" in document:
+        cells = ", ".join(f"{name} {iou:.4f}" for name, iou in document["raster_iou"].items())
+        print(f"raster IoU: {cells}")
+
+
+def _unwritable(path: Path) -> str | None:
+    """Why `path` cannot be written as a file, or None: a directory, a missing or read-only
+    parent directory, a read-only file."""
+    if path.is_dir():
+        return "is a directory"
+    parent = path.parent
+    if not parent.is_dir():
+        return f"directory {parent} does not exist"
+    if path.exists() and not os.access(path, os.W_OK):
+        return "the file is read-only"
+    try:  # a real probe: permissions, read-only mounts
+        with tempfile.TemporaryFile(dir=parent):
+            pass
+    except OSError as error:
+        return f"directory {parent} is not writable ({error.strerror})"
+    return None
+
+
+def _scoring_dims(requested: int | None, pred_dims: int, gt: GTSelection) -> int:
+    """The dims to score in (`--dims`, else 3 exactly for 3D predictions on a GT cache with z),
+    with one note on stderr saying which and why."""
+    cache = "a 3D GT cache (z != 0)" if gt.has_z else "a 2D GT cache (z = 0)"
+    if requested is not None:
+        dims, why = requested, "--dims"
+    elif pred_dims == 3 and gt.has_z:
+        dims, why = 3, "the default for 3D predictions on a 3D GT cache"
+    elif pred_dims == 3:
+        dims, why = 2, "z of the predictions ignored; --dims 3 scores it against z = 0"
+    elif gt.has_z:
+        dims, why = 2, "the predictions have no z; 3D predictions would score in 3D"
+    else:
+        dims, why = 2, "the default"
+    axes = "x, y, z" if dims == 3 else "x, y"
+    print(
+        f"evaluate_map: note: scoring in {dims}D ({axes}): {pred_dims}D predictions on {cache}, "
+        f"{why}",
+        file=sys.stderr,
+    )
+    return dims
 
 
 def _scored_classes(

@@ -17,6 +17,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Self
 
+import numpy as np
+
 from mapdata.converters.av2.frames import (
     FRAME_MODES,
     ego_from_lidar,
@@ -28,10 +30,16 @@ from mapdata.converters.av2.frames import (
 from mapdata.converters.av2.gt import log_instances
 from mapdata.converters.av2.index import LogIndex
 from mapdata.converters.av2.log_map import load_log_map
-from mapdata.converters.av2.logs import list_logs
+from mapdata.converters.av2.logs import FAILED_LOGS, list_logs
+from mapdata.converters.av2.tracks import find_logs, log_tracks, official_splits
 from mapdata.converters.base import DatasetConverter, TaskListing
 from mapdata.errors import InputError
 from mapdata.sample import make_sample
+from mapdata.splits.assign import SplitAssignment, assign_splits, training_split_of
+from mapdata.splits.geo import GeoSplitOptions
+from mapdata.splits.leakage import is_training_split
+from mapdata.splits.nearest import TrainingPositions
+from mapdata.splits.options import add_split_set_options, geo_options, split_set_source_options
 from mapdata.types import Discard, GTConfig, MapSample
 
 
@@ -59,6 +67,9 @@ class Av2Converter(DatasetConverter):
         frames: str = "sensor",
         hz: float = 10.0,
         include_failed_logs: bool = False,
+        split_set: str = "official",
+        geo: GeoSplitOptions | None = None,
+        nearest_train: bool = False,
     ) -> None:
         if frames not in FRAME_MODES:
             raise ValueError(f"--frames must be one of {FRAME_MODES}, got {frames!r}")
@@ -72,11 +83,19 @@ class Av2Converter(DatasetConverter):
         self.frames = frames
         self.hz = float(hz)
         self.include_failed_logs = include_failed_logs
+        self.split_set = split_set
+        self.geo = geo or GeoSplitOptions()
+        self.nearest_train = nearest_train
+        self._training: TrainingPositions | None = None  # set by list_tasks
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--root", required=True, type=Path, help="dataset root or split folder")
-        parser.add_argument("--split", required=True, help="train, val or test")
+        parser.add_argument(
+            "--split",
+            required=True,
+            help="a split of --split-set: train, val or test (lilja-far: train_a, val_a, ...)",
+        )
         parser.add_argument(
             "--frames",
             choices=FRAME_MODES,
@@ -92,6 +111,7 @@ class Av2Converter(DatasetConverter):
             action="store_true",
             help="also convert the logs the baseline drops for broken maps",
         )
+        add_split_set_options(parser)
 
     @classmethod
     def from_args(cls, args: argparse.Namespace, config: GTConfig) -> Self:
@@ -102,6 +122,9 @@ class Av2Converter(DatasetConverter):
             frames=args.frames,
             hz=args.hz,
             include_failed_logs=args.include_failed_logs,
+            split_set=args.split_set,
+            geo=geo_options(args, config.roi),
+            nearest_train=args.nearest_train,
         )
 
     def versions(self) -> dict[str, str]:
@@ -112,16 +135,62 @@ class Av2Converter(DatasetConverter):
             "frames": self.frames,
             "hz": self.hz,
             "include_failed_logs": self.include_failed_logs,
+            **split_set_source_options(self.split_set, self.geo, self.nearest_train),
         }
 
     def list_tasks(self) -> TaskListing:
-        """One task per log of the split, in log-id order (the split folder scanned once)."""
-        listing = list_logs(self.root, self.split, self.include_failed_logs)
-        if not listing.log_dirs:
-            raise InputError(listing.split_dir, self.split, "no AV2 logs in this split folder")
-        root = str(listing.dataset_root)
-        tasks = tuple(Av2LogTask(p.name, str(p), root) for p in listing.log_dirs)
-        return TaskListing(tasks, listing.notes())
+        """One task per log of the split, in log-id order (the split folder scanned once).
+
+        For a split set other than `official`, the split's logs are taken from every split
+        folder under the root (published sets draw from all of train, val and test).
+        """
+        if self.split_set != "official":
+            listing = self._split_set_tasks()
+        else:
+            found = list_logs(self.root, self.split, self.include_failed_logs)
+            if not found.log_dirs:
+                raise InputError(found.split_dir, self.split, "no AV2 logs in this split folder")
+            root = str(found.dataset_root)
+            tasks = tuple(Av2LogTask(p.name, str(p), root) for p in found.log_dirs)
+            listing = TaskListing(tasks, found.notes())
+        if not self.nearest_train:
+            return listing
+        return replace(listing, notes=(*listing.notes, self._read_training_positions()))
+
+    def _assignment(self, logs: dict[str, Path]) -> SplitAssignment:
+        return assign_splits(
+            self.split_set,
+            self.name,
+            logs,
+            official_splits(logs),
+            geo=self.geo,
+            tracks=lambda: log_tracks(logs),
+        )
+
+    def _read_training_positions(self) -> str:
+        """Read the training split's sample positions for `nearest_train_m`; a summary note."""
+        train_split = training_split_of(self.split)
+        if is_training_split(self.split):
+            return f"nearest_train_m not recorded: {self.split} is a training split"
+        logs = find_logs(self.root)
+        names = self._assignment(logs).splits.get(train_split, ())
+        names = [n for n in names if self.include_failed_logs or n not in FAILED_LOGS]
+        self._training = TrainingPositions.of(log_tracks({n: logs[n] for n in names}))
+        return f"nearest_train_m against {len(names)} logs of {self.split_set}/{train_split}"
+
+    def _split_set_tasks(self) -> TaskListing:
+        logs = find_logs(self.root)
+        assignment = self._assignment(logs)
+        names = assignment.names(self.split)
+        kept = [n for n in names if self.include_failed_logs or n not in FAILED_LOGS]
+        notes = list(assignment.notes(self.split))
+        if len(kept) < len(names):
+            notes.append(f"excluded {len(names) - len(kept)} failed-list logs")
+        if not kept:
+            raise InputError(self.root, self.split, f"no log of {self.split_set}/{self.split} here")
+        root = str(Path(self.root))
+        tasks = tuple(Av2LogTask(n, str(logs[n]), root) for n in kept)
+        return TaskListing(tasks, tuple(notes))
 
     def convert_task(self, task: Av2LogTask, skip_ids: frozenset[str]) -> list[MapSample | Discard]:
         """Every frame of one log as a MapSample (or a Discard), sorted by timestamp.
@@ -147,7 +216,7 @@ class Av2Converter(DatasetConverter):
             for i, sample_id in enumerate(ids)
         }
         todo = [spec for spec in specs if f"{log_dir.name}/{spec.timestamp_ns}" not in skip_ids]
-        city_from_ego = poses.matrices[[spec.pose_index for spec in todo]]
+        city_from_ego = np.array([spec.city_from_ego for spec in todo]).reshape(-1, 4, 4)
         frame_ids = [f"{log_dir.name}/{spec.timestamp_ns}" for spec in todo]
         # All frames in one batch.
         instances = log_instances(index, city_from_ego, self.config, frame_ids)
@@ -172,4 +241,5 @@ class Av2Converter(DatasetConverter):
             )
             results.append((spec.timestamp_ns, sample))
         results.sort(key=lambda item: item[0])
-        return [result for _, result in results]
+        ordered = [result for _, result in results]
+        return ordered if self._training is None else self._training.annotate(ordered)
