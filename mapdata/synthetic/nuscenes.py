@@ -29,7 +29,12 @@ from mapdata.synthetic.camera_render import ImageSettings
 from mapdata.synthetic.nuscenes_can_bus import write_can_bus
 from mapdata.synthetic.nuscenes_drive import Drive, quaternion_from_matrix, rotation
 from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
-from mapdata.synthetic.nuscenes_roads import LANE_WIDTH, RoadNetwork, generate_network
+from mapdata.synthetic.nuscenes_roads import (
+    LANE_WIDTH,
+    RoadNetwork,
+    generate_network,
+    zero_area_gap_pairs,
+)
 from mapdata.synthetic.nuscenes_sweeps import write_lidar_sweeps
 
 LOCATIONS = (
@@ -171,6 +176,16 @@ def _invalid_polygons(net: RoadNetwork) -> dict[str, list[np.ndarray]]:
     return {"ped_crossing": [bowtie], "lane": [flat]}
 
 
+def _extra_polygons(
+    net: RoadNetwork, invalid_polygons: bool, zero_area_rings: bool
+) -> dict[str, list[np.ndarray]] | None:
+    """The opt-in records appended to the map's layers (None when there are none)."""
+    extra = _invalid_polygons(net) if invalid_polygons else {}
+    if zero_area_rings:
+        extra["road_segment"] = zero_area_gap_pairs(net)
+    return extra or None
+
+
 def write_nuscenes(
     root: str | Path,
     *,
@@ -184,6 +199,7 @@ def write_nuscenes(
     placeholder_files: bool = True,
     invalid_polygons: bool = False,
     lane_connectors: bool = False,
+    zero_area_rings: bool = False,
     lidar_sweeps: bool = True,
     can_bus: bool = True,
     images: ImageSettings | None = None,
@@ -197,6 +213,9 @@ def write_nuscenes(
     `lane_connectors` gives the lanes arcline paths along their centrelines and adds lane
     connectors with connectivity (the centerline class's input), drawn from a separate token
     stream: every other record, and so the three-class GT, stays the same.
+    `zero_area_rings` adds, beside every road, two road segments whose union encloses a hole of
+    about 5e-7 m² (`nuscenes_roads.zero_area_gap_pairs`): a zero-area boundary ring (GT_SPEC
+    nuScenes rule 3 keeps it). Records after them get other tokens.
     `lidar_sweeps` adds the 20 Hz LIDAR_TOP sweeps between key frames (nuscenes_sweeps.py) and
     `can_bus` the CAN bus expansion's pose messages (nuscenes_can_bus.py); both from their own
     random streams, so the key frames, and the GT, are the same either way.
@@ -247,7 +266,7 @@ def write_nuscenes(
         drivable = _drivable(net)
         if images is not None:
             worlds[location] = nuscenes_images.road_world(net, drivable)
-        extra = _invalid_polygons(net) if invalid_polygons else None
+        extra = _extra_polygons(net, invalid_polygons, zero_area_rings)
         connector_tokens = TokenSource(np.random.default_rng([seed, 4, index]))
         document = build_map_json(
             net, tokens, drivable, extra, connector_tokens if lane_connectors else None
