@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -199,3 +200,72 @@ def test_centerline_class_leaves_the_three_classes_unchanged(tmp_path: Path, cap
         np.testing.assert_array_equal(four_sample.mask[:3], three.mask)
         assert four_sample.mask[3].any() == (~keep).any()
     assert centerlines >= 12
+
+
+FOUR_CLASSES = ("--classes", "divider,ped_crossing,boundary,centerline")
+
+
+@pytest.fixture(scope="module")
+def lane_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small dataset with lane connectors on one map (every scene uses it)."""
+    root = tmp_path_factory.mktemp("lanes")
+    write_nuscenes(
+        root,
+        locations=("boston-seaport",),
+        num_scenes=2,
+        samples_per_scene=2,
+        seed=4,
+        mask_resolution=None,
+        lane_connectors=True,
+    )
+    return root
+
+
+def _set_nan(record: dict, field: str, index: int) -> None:
+    record[field][index] = float("nan")
+
+
+@pytest.mark.parametrize(
+    ("damage", "fragment"),
+    [
+        (lambda paths: _set_nan(paths[0], "start_pose", 1), "start_pose ["),
+        (lambda paths: _set_nan(paths[0], "segment_length", 1), "not 3 finite non-negative"),
+        (lambda paths: paths[0].update(radius=0), "radius 0 is not a finite positive"),
+        (lambda paths: paths.__setitem__(0, {"foo": 1}), "arcline path 0 lacks start_pose"),
+    ],
+    ids=["nan-start-pose", "nan-segment-length", "zero-radius", "foo-record"],
+)
+def test_a_broken_arcline_path_names_the_map_and_the_lane(
+    lane_root: Path, tmp_path: Path, capsys, damage, fragment: str
+) -> None:
+    root = tmp_path / "nus"
+    shutil.copytree(lane_root, root)
+    path = root / "maps" / "expansion" / "boston-seaport.json"
+    document = json.loads(path.read_text())
+    token = document["lane"][4]["token"]
+    damage(document["arcline_path_3"][token])
+    path.write_text(json.dumps(document))
+    assert main([*_args(root, tmp_path / "cache"), *FOUR_CLASSES]) == 2
+    captured = capsys.readouterr()
+    text = captured.out + captured.err
+    assert "Traceback" not in text
+    assert f"boston-seaport.json [arcline_path_3 {token}]" in text
+    assert fragment in text
+
+
+def test_a_null_connectivity_record_names_the_map_and_the_lane(
+    lane_root: Path, tmp_path: Path, capsys
+) -> None:
+    root = tmp_path / "nus"
+    shutil.copytree(lane_root, root)
+    path = root / "maps" / "expansion" / "boston-seaport.json"
+    document = json.loads(path.read_text())
+    token = document["lane"][4]["token"]
+    document["connectivity"][token] = None
+    path.write_text(json.dumps(document))
+    assert main([*_args(root, tmp_path / "cache"), *FOUR_CLASSES]) == 2
+    captured = capsys.readouterr()
+    text = captured.out + captured.err
+    assert "Traceback" not in text
+    assert f"boston-seaport.json [connectivity {token}]" in text
+    assert "connectivity entry is NoneType, not an object" in text

@@ -26,6 +26,7 @@ from nuscenes.map_expansion.map_api import NuScenesMap
 
 from mapdata.converters.lane_graph import MAX_PATHS, PathLimitError
 from mapdata.converters.nuscenes.centerline_chain import FrameLanes, centerline_paths
+from mapdata.converters.nuscenes.lane_records import arcline_problem, connectivity_problem
 from mapdata.errors import InputError
 from mapdata.geometry import Frame
 from mapdata.geometry_batch import Roi, groups, line_parts
@@ -61,6 +62,10 @@ class CenterlineIndex:
         self.path = nmap.json_fname
         self.skipped: dict[str, list[str]] = {}
         tokens, polygons = self._polygons(nmap)
+        for token in tokens:
+            problem = arcline_problem(nmap.arcline_path_3.get(token, []))
+            if problem:
+                raise InputError(self.path, f"arcline_path_3 {token}", problem)
         poses = nmap.discretize_lanes(tokens, RESOLUTION)
         self.tokens: list[str] = []
         lines: list[shapely.LineString] = []
@@ -69,10 +74,19 @@ class CenterlineIndex:
             if not len(poses[token]):
                 self._skip("no arcline path", token)
                 continue
+            line = shapely.LineString(np.round(np.asarray(poses[token])[:, :2], 3))
+            if line.length == 0:  # GEOS's line ∩ polygon is empty: the rule skips it
+                self._skip("zero-length centerline (its points coincide at 1 mm)", token)
+                continue
             self.tokens.append(token)
-            lines.append(shapely.LineString(np.round(np.asarray(poses[token])[:, :2], 3)))
+            lines.append(line)
             kept_polygons.append(polygon)
         self.lines = np.asarray(lines, dtype=object)
+        # GEOS's line ∩ polygon splits a line where it meets itself (a 1 mm back-step after
+        # the rounding, a crossing) and may start a closed one elsewhere: those lines are
+        # clipped by GEOS's intersection itself, the others by the cheaper rectangle clip,
+        # which gives the same parts for them.
+        self.clip_literally = ~shapely.is_simple(self.lines) | shapely.is_closed(self.lines)
         self.polygons = np.asarray(kept_polygons, dtype=object)
         self.tree = shapely.STRtree(self.polygons)
         incoming, outgoing = self._links(nmap)
@@ -136,6 +150,9 @@ class CenterlineIndex:
                 incoming.append([])
                 outgoing.append([])
                 continue
+            problem = connectivity_problem(nmap.connectivity[token])
+            if problem:
+                raise InputError(self.path, f"connectivity {token}", problem)
             for side, getter in (
                 (incoming, nmap.get_incoming_lane_ids),
                 (outgoing, nmap.get_outgoing_lane_ids),
@@ -163,10 +180,15 @@ class CenterlineIndex:
         order = np.lexsort((hits, frame_of_hit))
         frame_of_hit, hits = frame_of_hit[order], hits[order]
         spans = groups(frame_of_hit, len(frames))
-        moved = np.empty(len(hits), dtype=object)
+        source = self.lines[hits]
+        literal = self.clip_literally[hits]
+        if literal.any():  # GEOS's line ∩ patch in global coordinates, as the rule says
+            source[literal] = shapely.intersection(source[literal], patches[frame_of_hit[literal]])
+        clipped = np.empty(len(hits), dtype=object)
         for frame, rows in zip(frames, spans, strict=True):
-            moved[rows] = frame.to_frame(self.lines[hits[rows]])
-        parts, hit_of_part = line_parts(shapely.clip_by_rect(moved, *roi))
+            clipped[rows] = frame.to_frame(source[rows])
+        clipped[~literal] = shapely.clip_by_rect(clipped[~literal], *roi)
+        parts, hit_of_part = line_parts(clipped)
         if not len(parts):
             return [[] for _ in frames]
         coords, part_of_vertex = shapely.get_coordinates(parts, return_index=True)
