@@ -299,3 +299,102 @@ def test_property_batched_simplify_is_the_topology_preserving_one(steps, monoton
     [ours] = centerline_index._simplify([path])
     expected = shapely.simplify(shapely.LineString(path), 0.2, preserve_topology=True)
     np.testing.assert_array_equal(ours, shapely.get_coordinates(expected))
+
+
+def _damaged_map(root: Path, edit) -> NuScenesMap:
+    """The synthetic map with lane connectors, `edit`ed as a JSON document, read by the devkit."""
+    _write(root)
+    path = root / "maps" / "expansion" / f"{LOCATION}.json"
+    document = json.loads(path.read_text())
+    edit(document)
+    path.write_text(json.dumps(document))
+    return NuScenesMap(dataroot=str(root), map_name=LOCATION)
+
+
+def test_a_zero_length_lane_is_skipped_as_geos_clips_it_and_named(tmp_path: Path, caplog) -> None:
+    """A lane whose single arcline path has zero length: GEOS's line ∩ patch is empty, so the
+    rule skips the record (its neighbours' paths end and start there); named in the warning."""
+    token = ""
+
+    def zero_length(document: dict) -> None:
+        nonlocal token
+        token = document["lane"][4]["token"]
+        first = document["arcline_path_3"][token][0]
+        document["arcline_path_3"][token] = [{**first, "segment_length": [0.0, 0.0, 0.0]}]
+
+    nmap = _damaged_map(tmp_path, zero_length)
+    with caplog.at_level(logging.WARNING):
+        index = MapIndex(nmap, centerlines=True)
+    x, y = nmap.arcline_path_3[token][0]["start_pose"][:2]
+    for dx, origin in ((0.0, "lidar"), (5.0, "ego"), (-5.0, "lidar")):
+        e2g, l2e = _pose(x + dx, y, 0.3), _lidar2ego(np.random.default_rng(2))
+        [ours] = _centerlines(index, [Frame.from_pose(e2g, origin, l2e)])
+        reference = reference_centerlines(nmap, e2g, l2e, ROI, origin)
+        assert len(reference) > 0
+        _assert_same(ours, reference)  # before the skip: 6 paths where the reference has 8
+    assert index.centerlines is not None
+    assert index.centerlines.skipped["zero-length centerline (its points coincide at 1 mm)"] == [
+        token
+    ]
+    assert "zero-length centerline" in caplog.text and token in caplog.text
+
+
+@pytest.fixture(scope="module")
+def back_step_city(tmp_path_factory: pytest.TempPathFactory) -> tuple[NuScenesMap, MapIndex]:
+    root = tmp_path_factory.mktemp("back_step")
+    write_nuscenes(
+        root,
+        locations=(LOCATION,),
+        num_scenes=1,
+        samples_per_scene=2,
+        seed=7,
+        mask_resolution=None,
+        placeholder_files=False,
+        lane_connectors=True,
+        back_step=True,
+    )
+    nmap = NuScenesMap(dataroot=str(root), map_name=LOCATION)
+    return nmap, MapIndex(nmap, centerlines=True)
+
+
+def _back_step(nmap: NuScenesMap) -> tuple[np.ndarray, np.ndarray]:
+    """Where the synthetic lane steps back (the half millimetre between the two vertices) and
+    the lane's direction there."""
+    for record in nmap.lane:
+        line = np.round(np.array(nmap.discretize_lanes([record["token"]], 0.5)[record["token"]]), 3)
+        steps = np.diff(line[:, :2], axis=0)
+        back = np.flatnonzero(np.einsum("ij,ij->i", steps[1:], steps[:-1]) < 0)
+        if len(back):
+            k = int(back[0]) + 1
+            return (line[k, :2] + line[k + 1, :2]) / 2, steps[k - 1] / np.linalg.norm(steps[k - 1])
+    raise AssertionError("no lane steps back")
+
+
+def test_the_clip_splits_where_geos_splits_a_back_step(back_step_city) -> None:
+    """The opt-in synthetic lane steps back 1 mm after the rounding: GEOS's line ∩ patch splits
+    it there, each piece is a part, and where the patch edge runs through the back-step the
+    extra part end gives one more path (the plain rectangle clip gave 3 where GEOS gives 4)."""
+    nmap, index = back_step_city
+    middle, direction = _back_step(nmap)
+    yaw = math.atan2(direction[1], direction[0])
+    side = np.array([-direction[1], direction[0]])
+    counts = []
+    for ahead in (-30.0, 30.0, -29.0, 12.0):  # the patch's back or front edge on the step
+        for lateral in (0.0, 4.0):
+            for origin in ("ego", "lidar"):
+                e2g = _pose(*(middle - ahead * direction + lateral * side), yaw)
+                l2e = np.eye(4) if origin == "ego" else _pose(0.0, 0.0, -math.pi / 2)
+                [ours] = _centerlines(index, [Frame.from_pose(e2g, origin, l2e)])
+                reference = reference_centerlines(nmap, e2g, l2e, ROI, origin)
+                _assert_same(ours, reference)
+                counts.append(len(reference))
+    assert min(counts) > 0 and index.centerlines is not None
+    assert (~index.centerlines.clip_literally).sum() > len(index.centerlines.tokens) - 3
+
+
+def test_default_synthetic_lanes_do_not_step_back(city) -> None:
+    """The back-step is opt-in: the default synthetic lanes are simple lines."""
+    nmap, index, _ = city
+    assert index.centerlines is not None and not index.centerlines.clip_literally.any()
+    with pytest.raises(AssertionError, match="no lane steps back"):
+        _back_step(nmap)

@@ -21,6 +21,7 @@ import numpy as np
 import shapely
 
 from mapdata.converters.nuscenes.tables import CAMERAS, TABLES
+from mapdata.synthetic.nuscenes_lanes import add_back_step
 from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
 from mapdata.synthetic.nuscenes_roads import LANE_WIDTH, RoadNetwork, generate_network
 
@@ -208,6 +209,7 @@ def write_nuscenes(
     placeholder_files: bool = True,
     invalid_polygons: bool = False,
     lane_connectors: bool = False,
+    back_step: bool = False,
 ) -> SyntheticNuScenes:
     """Write a synthetic nuScenes dataset under `root`.
 
@@ -218,6 +220,8 @@ def write_nuscenes(
     `lane_connectors` gives the lanes arcline paths along their centrelines and adds lane
     connectors with connectivity (the centerline class's input), drawn from a separate token
     stream: every other record, and so the three-class GT, stays the same.
+    `back_step` (with `lane_connectors`) makes one lane per map step back 1 mm after the 1 mm
+    rounding where two of its arcline paths meet (`nuscenes_lanes.add_back_step`).
     """
     root = Path(root)
     tokens = TokenSource(np.random.default_rng([seed, 1]))
@@ -229,6 +233,8 @@ def write_nuscenes(
     unknown = sorted(set(locations) - set(LOCATIONS))
     if unknown:
         raise ValueError(f"unknown nuScenes locations {unknown}; the devkit knows {LOCATIONS}")
+    if back_step and not lane_connectors:
+        raise ValueError("back_step needs lane_connectors (the lanes' arcline paths)")
     grid = max(2, round(4 * scale))
 
     (root / version).mkdir(parents=True, exist_ok=True)
@@ -264,6 +270,8 @@ def write_nuscenes(
         document = build_map_json(
             net, tokens, drivable, extra, connector_tokens if lane_connectors else None
         )
+        if back_step:
+            add_back_step(document["arcline_path_3"], [r["token"] for r in document["lane"]])
         map_records[location] = {
             name: len(value) for name, value in document.items() if isinstance(value, list | dict)
         }

@@ -114,3 +114,46 @@ def connectivity(
         table[token]["incoming"].append(lane_tokens[connector.source])
         table[token]["outgoing"].append(lane_tokens[connector.target])
     return table
+
+
+def _straight(start: np.ndarray, heading: float, length: float) -> dict[str, Any]:
+    """A straight arcline path of `length` from `start` at `heading`."""
+    end = start + length * np.array([math.cos(heading), math.sin(heading)])
+    return {
+        "start_pose": [float(start[0]), float(start[1]), heading],
+        "end_pose": [float(end[0]), float(end[1]), heading],
+        "shape": "LSR",
+        "radius": STRAIGHT_RADIUS,
+        "segment_length": [0.0, length, 0.0],
+    }
+
+
+def add_back_step(arclines: dict[str, list[dict[str, Any]]], lane_tokens: list[str]) -> str:
+    """Make one lane step back 1 mm after the 1 mm rounding; returns its token.
+
+    Two consecutive arcline paths of a lane meet on a half millimetre (the first ends 0.1 mm
+    past it, the next starts 0.1 mm before it), both straight along one map axis: the
+    discretized lane, rounded to 1 mm, steps back 1 mm there and goes on along the same line,
+    so GEOS's line ∩ polygon splits it (GT_SPEC nuScenes rule 4). The pair chosen is the one
+    closest to axis-aligned (the lane moves by a few millimetres).
+    """
+    candidates = [
+        (abs(math.remainder(arclines[token][k]["start_pose"][2], math.pi / 2)), token, k)
+        for token in lane_tokens
+        for k in range(len(arclines[token]) - 1)
+    ]
+    _, token, k = min(candidates)
+    first, second = arclines[token][k], arclines[token][k + 1]
+    heading = round(first["start_pose"][2] / (math.pi / 2)) * (math.pi / 2)
+    axis = round(abs(math.sin(heading)))  # 0: along x, 1: along y
+    sign = 1.0 if (math.cos(heading), math.sin(heading))[axis] > 0 else -1.0
+    start = np.array(first["start_pose"][:2])
+    reach = float(np.asarray(second["end_pose"][:2])[axis])
+    middle = (start[axis] + reach) / 2
+    half = (math.floor(middle * 1000) + 0.5) / 1000  # a half millimetre
+    first_end, second_start = start.copy(), start.copy()
+    first_end[axis] = half + 1e-4 * sign
+    second_start[axis] = half - 1e-4 * sign
+    arclines[token][k] = _straight(start, heading, abs(first_end[axis] - start[axis]))
+    arclines[token][k + 1] = _straight(second_start, heading, abs(reach - second_start[axis]))
+    return token
