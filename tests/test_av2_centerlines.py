@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import mapdata.converters.av2.centerlines as centerlines_module
+from mapdata.cli.prepare_av2 import main as prepare_av2
 from mapdata.converters.av2 import Av2Converter
 from mapdata.converters.av2.centerlines import interp_arc_many, lane_centerlines
 from mapdata.converters.av2.frames import read_poses
@@ -195,3 +197,117 @@ def test_a_frame_past_the_path_bound_fails_its_log_naming_the_frame(
     assert caught.value.path.endswith(".json")  # the log's map archive
     three = Av2Converter(junction_split, "val", THREE)  # no centerlines: no enumeration of them
     assert len(three.convert_task(task, frozenset())) > 0
+
+
+def _damaged_log(tmp_path: Path, edit, junctions: bool = True) -> Path:
+    """A synthetic log whose map archive was `edit`ed as a JSON document; its split folder."""
+    log = write_av2_log(tmp_path / "val", SyntheticAv2Log("log-d", seed=3, junctions=junctions))
+    archive = find_map_archive(log)
+    data = json.loads(archive.read_text())
+    edit(list(data["lane_segments"].values()))
+    archive.write_text(json.dumps(data))
+    return tmp_path / "val"
+
+
+def _run_prepare(split: Path, out: Path, *classes: str) -> int:
+    argv = ["--root", str(split.parent), "--split", "val", "--out", str(out), "--workers", "1"]
+    return prepare_av2([*argv, "--classes", ",".join(classes or ALL_CLASS_NAMES)])
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "problem"),
+    [
+        ("successors", None, "None is not a list of lane segment ids"),
+        ("predecessors", [1.5], "[1.5] is not a list of lane segment ids"),
+        ("left_neighbor_id", "x", "'x' is not a lane segment id or null"),
+    ],
+)
+def test_a_broken_lane_link_names_the_archive_and_the_segment(
+    tmp_path: Path, capsys: pytest.CaptureFixture, field: str, value: object, problem: str
+) -> None:
+    segment = 0
+
+    def damage(segments: list[dict]) -> None:
+        nonlocal segment
+        segment = segments[1]["id"]
+        segments[1][field] = value
+
+    split = _damaged_log(tmp_path, damage)
+    assert _run_prepare(split, tmp_path / "cache") == 2
+    captured = capsys.readouterr()
+    text = captured.out + captured.err
+    assert "Traceback" not in text
+    archive = "log_map_archive_log-d____PIT_city_3.json"
+    assert f"{archive} [log-d lane_segment {segment} {field}]" in text
+    assert problem in text
+
+
+def _flatten(segment: dict, side: str) -> None:
+    """Every vertex of one boundary on its first: a boundary of zero length."""
+    first = segment[side][0]
+    segment[side] = [dict(first) for _ in segment[side]]
+
+
+def test_zero_length_boundaries_warn_nothing_and_leave_the_gt_to_the_rule(tmp_path: Path) -> None:
+    """Both boundaries of zero length: the lane polygon is invalid, so the lane is skipped (and
+    named); its undefined centerline is computed without a numpy RuntimeWarning, and every
+    frame's centerlines are the literal reference's."""
+
+    def damage(segments: list[dict]) -> None:
+        for segment in segments[:3]:
+            _flatten(segment, "left_lane_boundary")
+            _flatten(segment, "right_lane_boundary")
+
+    split = _damaged_log(tmp_path, damage)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        samples = convert(split, FOUR)
+    log_map = load_log_map(split / "log-d")
+    assert len(LogIndex(log_map).invalid) == 3
+    for sample in samples:
+        patch, ego_from_city = reference_frame(sample.ego2global, FOUR.roi)
+        reference = [line for _, line in reference_centerlines(log_map, patch, ego_from_city)]
+        ours = centerlines_of(sample)
+        assert len(ours) == len(reference), sample.sample_id
+        for mine, theirs in zip(ours, reference, strict=True):
+            np.testing.assert_allclose(mine, theirs, rtol=0, atol=1e-4)
+
+
+def test_a_valid_lane_without_a_finite_centerline_names_the_segment(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """One boundary of zero length, the other not: the lane polygon is valid but av2's midpoint
+    line is NaN; the four classes fail the log naming the segment, the three convert."""
+    segment = 0
+
+    def damage(segments: list[dict]) -> None:
+        nonlocal segment
+        segment = segments[0]["id"]
+        _flatten(segments[0], "left_lane_boundary")
+
+    split = _damaged_log(tmp_path, damage)
+    assert _run_prepare(split, tmp_path / "four") == 2
+    captured = capsys.readouterr()
+    text = captured.out + captured.err
+    assert "Traceback" not in text and f"[log-d lane_segment {segment}]" in text
+    assert "no finite centerline" in text
+    assert _run_prepare(split, tmp_path / "three", *THREE.classes) == 0
+
+
+def test_the_dedup_bound_names_the_log_and_the_frame(tmp_path: Path) -> None:
+    """Every lane succeeds every later one: 845 paths per frame, under the path bound, but
+    2,483 clipped lines whose de-duplication would compare 3 million pairs (tens of GiB and
+    minutes before the bound): refused at once, naming the log and the frame."""
+
+    def succeed_all(segments: list[dict]) -> None:
+        ids = [segment["id"] for segment in segments]
+        for k, segment in enumerate(segments):
+            segment["successors"] = ids[k + 1 :]
+
+    split = _damaged_log(tmp_path, succeed_all, junctions=False)
+    converter = Av2Converter(split, "val", FOUR)
+    (task,) = converter.list_tasks().tasks
+    with pytest.raises(InputError, match=r"log-d/\d+\]: \d+ lines to de-duplicate") as caught:
+        converter.convert_task(task, frozenset())
+    assert "more than 100000 (MAX_DEDUP_PAIRS)" in str(caught.value)
+    assert caught.value.path.endswith(".json")  # the log's map archive

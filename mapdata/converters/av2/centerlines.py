@@ -20,6 +20,14 @@ from av2.geometry.interpolate import NUM_CENTERLINE_INTERP_PTS
 from mapdata.converters.lane_graph import MAX_PATHS, LaneGraph
 
 
+def _divide(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:
+    """numerator / denominator, NaN where the denominator is 0 (where av2 divides by zero: a
+    boundary of zero length, or a repeated first or last vertex), without a RuntimeWarning."""
+    shape = np.broadcast_shapes(numerator.shape, denominator.shape)
+    out = np.full(shape, np.nan)
+    return np.divide(numerator, denominator, out=out, where=denominator != 0)
+
+
 def interp_arc_many(num_points: int, polylines: Sequence[np.ndarray]) -> np.ndarray:
     """av2's `interp_arc(num_points, p)` for every polyline p ([K_i, 3], K_i >= 2): [N, T, 3].
 
@@ -33,7 +41,7 @@ def interp_arc_many(num_points: int, polylines: Sequence[np.ndarray]) -> np.ndar
         members = np.flatnonzero(counts == count)
         points = np.stack([polylines[m] for m in members.tolist()])  # [G, K, 3]
         chordlen = np.linalg.norm(np.diff(points, axis=1), axis=2)  # [G, K-1]
-        chordlen = chordlen / np.sum(chordlen, axis=1, keepdims=True)
+        chordlen = _divide(chordlen, np.sum(chordlen, axis=1, keepdims=True))
         cumarc = np.zeros((len(members), count))
         cumarc[:, 1:] = np.cumsum(chordlen, axis=1)
         # np.digitize on increasing bins = the number of bins <= x.
@@ -41,7 +49,7 @@ def interp_arc_many(num_points: int, polylines: Sequence[np.ndarray]) -> np.ndar
         tbins[(tbins <= 0) | (eq_spaced <= 0)[None, :]] = 1
         tbins[(tbins >= count) | (eq_spaced >= 1)[None, :]] = count - 1
         rows = np.arange(len(members))[:, None]
-        s = np.divide(eq_spaced[None, :] - cumarc[rows, tbins - 1], chordlen[rows, tbins - 1])
+        s = _divide(eq_spaced[None, :] - cumarc[rows, tbins - 1], chordlen[rows, tbins - 1])
         anchors = points[rows, tbins - 1, :]
         offsets = (points[rows, tbins, :] - anchors) * s[..., None]
         result[members] = anchors + offsets
@@ -52,7 +60,8 @@ def lane_centerlines(left: Sequence[np.ndarray], right: Sequence[np.ndarray]) ->
     """[N, 10, 3] centerlines of lane segments (boundaries [K, 3], K >= 2), rounded to 1 mm.
 
     av2's `compute_midpoint_line` for boundaries of at least two vertices (the map reader refuses
-    shorter ones), then GT_SPEC's rounding.
+    shorter ones), then GT_SPEC's rounding. A segment av2 gives no finite centerline (a
+    boundary of zero length, or one repeating its first or last vertex) has NaN rows.
     """
     if not left:
         return np.zeros((0, NUM_CENTERLINE_INTERP_PTS, 3))

@@ -23,7 +23,7 @@ from shapely import Polygon
 from mapdata.converters.av2.crossings import crossings_by_frame
 from mapdata.converters.av2.index import LogIndex
 from mapdata.converters.lane_graph import PathLimitError
-from mapdata.errors import InputError
+from mapdata.errors import InputError, MapDataError
 from mapdata.geometry import Frame, roi_box
 from mapdata.geometry_batch import (
     POLYGON,
@@ -43,6 +43,23 @@ from mapdata.types import GTConfig, MapClass, MapInstance
 DEDUP_BUFFER_M = 1.0
 DEDUP_IOU = 0.9
 IOU_BOUND_MARGIN = 1e-6  # relative slack of the IoU upper bound that prunes dedup candidates
+# Line pairs one frame's de-duplication may compare (448 lines; the real fixtures' frames have
+# at most 18 centerline paths): the work grows with the square of the lines, so a lane graph whose
+# paths stay under the path bound can still ask for hours and tens of GiB.
+MAX_DEDUP_PAIRS = 100_000
+
+
+class DedupLimitError(MapDataError):
+    """A frame has more lines than its de-duplication may compare pairwise (`frame`: which
+    frame of the batch)."""
+
+    def __init__(self, frame: int, lines: int) -> None:
+        self.frame = frame
+        pairs = lines * (lines - 1) // 2
+        super().__init__(
+            f"{lines} lines to de-duplicate would compare {pairs} pairs, more than "
+            f"{MAX_DEDUP_PAIRS} (MAX_DEDUP_PAIRS)"
+        )
 
 
 def ego_from_city(city_from_ego: np.ndarray) -> np.ndarray:
@@ -60,6 +77,15 @@ def _inner_box(roi: Roi) -> Polygon:
 
 
 # ----------------------------------------------------------------------------- chains
+def _frame_error(
+    index: LogIndex, frame_ids: Sequence[str] | None, f: int, error: MapDataError
+) -> InputError:
+    """`error` of frame f as an InputError naming the log's map archive, the log and frame."""
+    frame = frame_ids[f] if frame_ids is not None else f"frame {f}"
+    log_map = index.log_map
+    return InputError(log_map.path, f"{log_map.log_id} {frame}", str(error))
+
+
 def _chain_paths(
     chains: Callable[[np.ndarray], np.ndarray],
     lanes_by_frame: list[np.ndarray],
@@ -72,10 +98,22 @@ def _chain_paths(
         try:
             paths.append(chains(lanes))
         except PathLimitError as error:
-            frame = frame_ids[f] if frame_ids is not None else f"frame {f}"
-            log_map = index.log_map
-            raise InputError(log_map.path, f"{log_map.log_id} {frame}", str(error)) from error
+            raise _frame_error(index, frame_ids, f, error) from error
     return paths
+
+
+def _clip_move_dedup_named(
+    paths: list[np.ndarray],
+    patches: np.ndarray,
+    inverses: np.ndarray,
+    index: LogIndex,
+    frame_ids: Sequence[str] | None,
+) -> list[list[np.ndarray]]:
+    """`_clip_move_dedup`; a frame past the de-duplication's bound is an InputError."""
+    try:
+        return _clip_move_dedup(paths, patches, inverses)
+    except DedupLimitError as error:
+        raise _frame_error(index, frame_ids, error.frame, error) from error
 
 
 def _iou_may_reach(
@@ -102,7 +140,9 @@ def _clip_move_dedup(
     """Chains (city-frame LineStrings per frame) clipped, moved to the ego frame, de-duplicated.
 
     Each part of a clipped chain is a line; a later line whose 1 m buffer has IoU >= 0.9 with
-    an already kept one of its frame is dropped (GT_SPEC AV2 rules 1 and 4).
+    an already kept one of its frame is dropped (GT_SPEC AV2 rules 1 and 4). A frame with more
+    than `MAX_DEDUP_PAIRS` pairs of lines raises `DedupLimitError` before any pair is made;
+    the pairs are made and tested a run of frames at a time, at most that many per run.
     """
     path_frame = np.repeat(np.arange(len(paths)), [len(p) for p in paths])
     result: list[list[np.ndarray]] = [[] for _ in paths]
@@ -111,6 +151,11 @@ def _clip_move_dedup(
     cut = shapely.intersection(np.concatenate(paths), patches[path_frame])
     lines, owner = line_parts(cut)
     line_frame = path_frame[owner]
+    lines_per_frame = np.bincount(line_frame, minlength=len(paths))
+    pairs_per_frame = lines_per_frame * (lines_per_frame - 1) // 2
+    over = np.flatnonzero(pairs_per_frame > MAX_DEDUP_PAIRS)
+    if len(over):
+        raise DedupLimitError(int(over[0]), int(lines_per_frame[over[0]]))
     coords, line_of = shapely.get_coordinates(lines, include_z=True, return_index=True)
     moved = move(coords, line_frame[line_of], inverses)
     rows = groups(line_of, len(lines))
@@ -120,27 +165,57 @@ def _clip_move_dedup(
         cap_style="flat",
         join_style="mitre",
     )
-    # Candidate duplicates: pairs of lines of the same frame whose buffers' boxes touch, and
-    # whose IoU can reach the threshold at all (checked before any polygon intersection).
     bounds = shapely.bounds(buffers)
-    i, j = pairs_within(line_frame)
-    touch = boxes_touch(bounds, i, j)
-    i, j = i[touch], j[touch]
     areas = shapely.area(buffers)
-    possible = _iou_may_reach(bounds, areas, i, j, DEDUP_IOU)
-    i, j = i[possible], j[possible]
     removed = np.zeros(len(lines), bool)
-    if len(i):
-        inter = shapely.area(shapely.intersection(buffers[i], buffers[j]))
-        union = areas[i] + areas[j] - inter
-        iou = np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
-        duplicate = iou >= DEDUP_IOU
-        for a, b in zip(i[duplicate].tolist(), j[duplicate].tolist(), strict=True):
-            if not removed[a]:  # pairs sorted by (a, b): a's fate is settled, a is kept
-                removed[b] = True
+    first_line = np.searchsorted(line_frame, np.arange(len(paths) + 1))
+    for start, stop in _frame_runs(pairs_per_frame):
+        lo, hi = first_line[start], first_line[stop]
+        i, j = pairs_within(line_frame[lo:hi])
+        _mark_duplicates(buffers, bounds, areas, i + lo, j + lo, removed)
     for f, span in enumerate(groups(line_frame, len(paths))):
         result[f] = [moved[rows[k]] for k in range(span.start, span.stop) if not removed[k]]
     return result
+
+
+def _frame_runs(pairs_per_frame: np.ndarray) -> list[tuple[int, int]]:
+    """Consecutive frame ranges [start, stop) of at most MAX_DEDUP_PAIRS pairs each."""
+    runs: list[tuple[int, int]] = []
+    start, total = 0, 0
+    for f, pairs in enumerate(pairs_per_frame.tolist()):
+        if total + pairs > MAX_DEDUP_PAIRS and f > start:
+            runs.append((start, f))
+            start, total = f, 0
+        total += pairs
+    runs.append((start, len(pairs_per_frame)))
+    return runs
+
+
+def _mark_duplicates(
+    buffers: np.ndarray,
+    bounds: np.ndarray,
+    areas: np.ndarray,
+    i: np.ndarray,
+    j: np.ndarray,
+    removed: np.ndarray,
+) -> None:
+    """Mark in `removed` each line b of the (a, b) pairs (sorted, a < b, one frame each) whose
+    buffer has IoU >= 0.9 with a line a that is kept."""
+    # Candidate duplicates: pairs whose buffers' boxes touch, and whose IoU can reach the
+    # threshold at all (checked before any polygon intersection).
+    touch = boxes_touch(bounds, i, j)
+    i, j = i[touch], j[touch]
+    possible = _iou_may_reach(bounds, areas, i, j, DEDUP_IOU)
+    i, j = i[possible], j[possible]
+    if not len(i):
+        return
+    inter = shapely.area(shapely.intersection(buffers[i], buffers[j]))
+    union = areas[i] + areas[j] - inter
+    iou = np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
+    duplicate = iou >= DEDUP_IOU
+    for a, b in zip(i[duplicate].tolist(), j[duplicate].tolist(), strict=True):
+        if not removed[a]:  # pairs sorted by (a, b): a's fate is settled, a is kept
+            removed[b] = True
 
 
 # ----------------------------------------------------------------------------- polygons
@@ -245,13 +320,13 @@ def log_instances(
     is_crossing = near.polygon_is_crossing[pair]
     lanes = near.lanes_by_frame
     divider_chains = _chain_paths(index.divider_paths, lanes, index, frame_ids)
-    dividers = _clip_move_dedup(divider_chains, patches, inverses)
+    dividers = _clip_move_dedup_named(divider_chains, patches, inverses, index, frame_ids)
     crossings = crossings_by_frame(polys[is_crossing], frame_of[is_crossing], count, inner)
     boundaries = _boundaries(polys[~is_crossing], frame_of[~is_crossing], count, inner)
     centerlines: list[list[np.ndarray]] = [[] for _ in range(count)]
     if config.has_centerline:
         centerline_chains = _chain_paths(index.centerline_paths, lanes, index, frame_ids)
-        centerlines = _clip_move_dedup(centerline_chains, patches, inverses)
+        centerlines = _clip_move_dedup_named(centerline_chains, patches, inverses, index, frame_ids)
     return [
         [MapInstance(MapClass.DIVIDER, line, False) for line in dividers[f]]
         + [MapInstance(MapClass.PED_CROSSING, line, closed) for line, closed in crossings[f]]

@@ -20,6 +20,7 @@ from shapely import STRtree
 from mapdata.converters.av2.centerlines import chain_centerlines, lane_centerlines
 from mapdata.converters.av2.dividers import SegmentLinks, divider_paths
 from mapdata.converters.av2.log_map import LogMap
+from mapdata.errors import InputError
 
 LOGGER = logging.getLogger(__name__)
 SIMPLIFY_TOLERANCE_M = 0.2
@@ -205,4 +206,17 @@ class LogIndex:
                 ", ".join(missing[:NAMED_IN_WARNING]),
                 f" and {more} more" if more > 0 else "",
             )
-        return lane_centerlines(log_map.lane_left, log_map.lane_right)
+        centerlines = lane_centerlines(log_map.lane_left, log_map.lane_right)
+        # Only lanes with a valid polygon are ever chained; an invalid one's NaN is harmless.
+        valid = np.zeros(len(centerlines), bool)
+        valid[self._record[self._layer == 0]] = True
+        undefined = np.isnan(centerlines).any(axis=(1, 2)) & valid
+        if undefined.any():
+            segment = log_map.lane_segments[int(np.flatnonzero(undefined)[0])]
+            raise InputError(
+                log_map.path,
+                f"{log_map.log_id} lane_segment {segment.id}",
+                "no finite centerline (av2's midpoint line is NaN): a boundary has zero length "
+                "or repeats its first or last vertex",
+            )
+        return centerlines

@@ -111,6 +111,24 @@ def load_log_map(log_dir: Path) -> LogMap:
     )
 
 
+def _is_id(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _check_links(log_id: str, where: Path, segment: LaneSegment) -> None:
+    """Predecessors and successors are lists of segment ids, neighbours an id or null."""
+    for field in ("predecessors", "successors"):
+        links = getattr(segment, field)
+        if not (isinstance(links, list) and all(_is_id(other) for other in links)):
+            record = f"{log_id} lane_segment {segment.id} {field}"
+            raise InputError(where, record, f"{links!r} is not a list of lane segment ids")
+    for field in ("left_neighbor_id", "right_neighbor_id"):
+        neighbor = getattr(segment, field)
+        if neighbor is not None and not _is_id(neighbor):
+            record = f"{log_id} lane_segment {segment.id} {field}"
+            raise InputError(where, record, f"{neighbor!r} is not a lane segment id or null")
+
+
 def _validate(
     log_id: str,
     where: Path,
@@ -120,7 +138,8 @@ def _validate(
     lane_left: list[np.ndarray],
     lane_right: list[np.ndarray],
 ) -> None:
-    """Finite coordinates everywhere, enough vertices, at least one drivable area."""
+    """Finite coordinates everywhere, enough vertices, lane links that are ids, at least one
+    drivable area."""
 
     def check(xyz: np.ndarray, record: str, min_vertices: int) -> None:
         if len(xyz) < min_vertices:
@@ -133,6 +152,7 @@ def _validate(
     for segment, left, right in zip(segments, lane_left, lane_right, strict=True):
         check(left, f"lane_segment {segment.id} left_lane_boundary", 2)
         check(right, f"lane_segment {segment.id} right_lane_boundary", 2)
+        _check_links(log_id, where, segment)
     for crossing in crossings:
         check(_xyz(crossing.edge1.waypoints), f"pedestrian_crossing {crossing.id} edge1", 2)
         check(_xyz(crossing.edge2.waypoints), f"pedestrian_crossing {crossing.id} edge2", 2)
