@@ -398,3 +398,25 @@ def test_default_synthetic_lanes_do_not_step_back(city) -> None:
     assert index.centerlines is not None and not index.centerlines.clip_literally.any()
     with pytest.raises(AssertionError, match="no lane steps back"):
         _back_step(nmap)
+
+
+@settings(
+    max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    ahead=st.floats(-30.002, -29.998),
+    lateral=st.floats(-12, 12),
+    turn=st.floats(-0.3, 0.3),
+    origin=st.sampled_from(["lidar", "ego"]),
+)
+def test_property_patch_edges_near_the_back_step_match_the_reference(
+    back_step_city, ahead, lateral, turn, origin
+) -> None:
+    """Patch edges through and around the back-step, at slants: the reference's paths."""
+    nmap, index = back_step_city
+    middle, direction = _back_step(nmap)
+    side = np.array([-direction[1], direction[0]])
+    e2g = _pose(*(middle - ahead * direction + lateral * side), math.atan2(*direction[::-1]) + turn)
+    l2e = np.eye(4) if origin == "ego" else _pose(0.0, 0.0, -math.pi / 2)
+    [ours] = _centerlines(index, [Frame.from_pose(e2g, origin, l2e)])
+    _assert_same(ours, reference_centerlines(nmap, e2g, l2e, ROI, origin))
