@@ -7,6 +7,7 @@ test_av2_centerlines_real.py.
 
 from __future__ import annotations
 
+import itertools
 import json
 import logging
 import warnings
@@ -19,6 +20,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import mapdata.converters.av2.centerlines as centerlines_module
+import mapdata.converters.av2.gt as gt_module
 from mapdata.cli.prepare_av2 import main as prepare_av2
 from mapdata.converters.av2 import Av2Converter
 from mapdata.converters.av2.centerlines import interp_arc_many, lane_centerlines
@@ -311,3 +313,28 @@ def test_the_dedup_bound_names_the_log_and_the_frame(tmp_path: Path) -> None:
         converter.convert_task(task, frozenset())
     assert "more than 100000 (MAX_DEDUP_PAIRS)" in str(caught.value)
     assert caught.value.path.endswith(".json")  # the log's map archive
+
+
+@settings(max_examples=200, deadline=None)
+@given(pairs=st.lists(st.integers(0, 120), max_size=30), bound=st.integers(1, 150))
+def test_property_frame_runs_cover_the_frames_within_the_bound(
+    pairs: list[int], bound: int
+) -> None:
+    runs = gt_module._frame_runs(np.array(pairs, np.int64), bound)
+    assert runs[0][0] == 0 and runs[-1][1] == len(pairs)
+    for (_, stop), (start, _) in itertools.pairwise(runs):
+        assert stop == start
+    for start, stop in runs:
+        assert stop - start == 1 or sum(pairs[start:stop]) <= bound
+
+
+def test_dedup_in_runs_of_frames_gives_the_gt_of_one_run(
+    junction_split: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A bound that splits the log into many runs (a frame's pairs together) changes nothing."""
+    whole = convert(junction_split, FOUR)
+    monkeypatch.setattr(gt_module, "MAX_DEDUP_PAIRS", 400)
+    runs = convert(junction_split, FOUR)
+    assert len(whole) == len(runs)
+    for a, b in zip(whole, runs, strict=True):
+        assert np.array_equal(a.instance_points, b.instance_points)

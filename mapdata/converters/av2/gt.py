@@ -169,7 +169,7 @@ def _clip_move_dedup(
     areas = shapely.area(buffers)
     removed = np.zeros(len(lines), bool)
     first_line = np.searchsorted(line_frame, np.arange(len(paths) + 1))
-    for start, stop in _frame_runs(pairs_per_frame):
+    for start, stop in _frame_runs(pairs_per_frame, MAX_DEDUP_PAIRS):
         lo, hi = first_line[start], first_line[stop]
         i, j = pairs_within(line_frame[lo:hi])
         _mark_duplicates(buffers, bounds, areas, i + lo, j + lo, removed)
@@ -178,12 +178,13 @@ def _clip_move_dedup(
     return result
 
 
-def _frame_runs(pairs_per_frame: np.ndarray) -> list[tuple[int, int]]:
-    """Consecutive frame ranges [start, stop) of at most MAX_DEDUP_PAIRS pairs each."""
+def _frame_runs(pairs_per_frame: np.ndarray, bound: int) -> list[tuple[int, int]]:
+    """Consecutive frame ranges [start, stop) covering the frames, each of at most `bound`
+    pairs (or one frame)."""
     runs: list[tuple[int, int]] = []
     start, total = 0, 0
     for f, pairs in enumerate(pairs_per_frame.tolist()):
-        if total + pairs > MAX_DEDUP_PAIRS and f > start:
+        if total + pairs > bound and f > start:
             runs.append((start, f))
             start, total = f, 0
         total += pairs
