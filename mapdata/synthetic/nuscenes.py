@@ -28,6 +28,7 @@ from mapdata.synthetic import nuscenes_images
 from mapdata.synthetic.camera_render import ImageSettings
 from mapdata.synthetic.nuscenes_can_bus import write_can_bus
 from mapdata.synthetic.nuscenes_drive import Drive, quaternion_from_matrix, rotation
+from mapdata.synthetic.nuscenes_lanes import add_back_step
 from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
 from mapdata.synthetic.nuscenes_roads import (
     LANE_WIDTH,
@@ -203,6 +204,7 @@ def write_nuscenes(
     lidar_sweeps: bool = True,
     can_bus: bool = True,
     images: ImageSettings | None = None,
+    back_step: bool = False,
 ) -> SyntheticNuScenes:
     """Write a synthetic nuScenes dataset under `root`.
 
@@ -222,6 +224,8 @@ def write_nuscenes(
     `images` renders every camera file as a JPEG of the road network (`nuscenes_images`) at
     `images.scale` times 1600 x 900, the intrinsics and sizes written to match; None leaves
     them empty placeholders (with `placeholder_files`), the calibrations native.
+    `back_step` (with `lane_connectors`) makes one lane per map step back 1 mm after the 1 mm
+    rounding where two of its arcline paths meet (`nuscenes_lanes.add_back_step`).
     """
     root = Path(root)
     tokens = TokenSource(np.random.default_rng([seed, 1]))
@@ -233,6 +237,8 @@ def write_nuscenes(
     unknown = sorted(set(locations) - set(LOCATIONS))
     if unknown:
         raise ValueError(f"unknown nuScenes locations {unknown}; the devkit knows {LOCATIONS}")
+    if back_step and not lane_connectors:
+        raise ValueError("back_step needs lane_connectors (the lanes' arcline paths)")
     grid = max(2, round(4 * scale))
 
     (root / version).mkdir(parents=True, exist_ok=True)
@@ -271,6 +277,8 @@ def write_nuscenes(
         document = build_map_json(
             net, tokens, drivable, extra, connector_tokens if lane_connectors else None
         )
+        if back_step:
+            add_back_step(document["arcline_path_3"], [r["token"] for r in document["lane"]])
         map_records[location] = {
             name: len(value) for name, value in document.items() if isinstance(value, list | dict)
         }
