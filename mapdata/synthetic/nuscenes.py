@@ -28,8 +28,14 @@ from mapdata.synthetic import nuscenes_images
 from mapdata.synthetic.camera_render import ImageSettings
 from mapdata.synthetic.nuscenes_can_bus import write_can_bus
 from mapdata.synthetic.nuscenes_drive import Drive, quaternion_from_matrix, rotation
+from mapdata.synthetic.nuscenes_lanes import add_back_step
 from mapdata.synthetic.nuscenes_map import TokenSource, build_map_json
-from mapdata.synthetic.nuscenes_roads import LANE_WIDTH, RoadNetwork, generate_network
+from mapdata.synthetic.nuscenes_roads import (
+    LANE_WIDTH,
+    RoadNetwork,
+    generate_network,
+    zero_area_gap_pairs,
+)
 from mapdata.synthetic.nuscenes_sweeps import write_lidar_sweeps
 
 LOCATIONS = (
@@ -171,6 +177,16 @@ def _invalid_polygons(net: RoadNetwork) -> dict[str, list[np.ndarray]]:
     return {"ped_crossing": [bowtie], "lane": [flat]}
 
 
+def _extra_polygons(
+    net: RoadNetwork, invalid_polygons: bool, zero_area_rings: bool
+) -> dict[str, list[np.ndarray]] | None:
+    """The opt-in records appended to the map's layers (None when there are none)."""
+    extra = _invalid_polygons(net) if invalid_polygons else {}
+    if zero_area_rings:
+        extra["road_segment"] = zero_area_gap_pairs(net)
+    return extra or None
+
+
 def write_nuscenes(
     root: str | Path,
     *,
@@ -184,9 +200,11 @@ def write_nuscenes(
     placeholder_files: bool = True,
     invalid_polygons: bool = False,
     lane_connectors: bool = False,
+    zero_area_rings: bool = False,
     lidar_sweeps: bool = True,
     can_bus: bool = True,
     images: ImageSettings | None = None,
+    back_step: bool = False,
 ) -> SyntheticNuScenes:
     """Write a synthetic nuScenes dataset under `root`.
 
@@ -197,12 +215,17 @@ def write_nuscenes(
     `lane_connectors` gives the lanes arcline paths along their centrelines and adds lane
     connectors with connectivity (the centerline class's input), drawn from a separate token
     stream: every other record, and so the three-class GT, stays the same.
+    `zero_area_rings` adds, beside every road, two road segments whose union encloses a hole of
+    about 5e-7 m² (`nuscenes_roads.zero_area_gap_pairs`): a zero-area boundary ring (GT_SPEC
+    nuScenes rule 3 keeps it). Records after them get other tokens.
     `lidar_sweeps` adds the 20 Hz LIDAR_TOP sweeps between key frames (nuscenes_sweeps.py) and
     `can_bus` the CAN bus expansion's pose messages (nuscenes_can_bus.py); both from their own
     random streams, so the key frames, and the GT, are the same either way.
     `images` renders every camera file as a JPEG of the road network (`nuscenes_images`) at
     `images.scale` times 1600 x 900, the intrinsics and sizes written to match; None leaves
     them empty placeholders (with `placeholder_files`), the calibrations native.
+    `back_step` (with `lane_connectors`) makes one lane per map step back 1 mm after the 1 mm
+    rounding where two of its arcline paths meet (`nuscenes_lanes.add_back_step`).
     """
     root = Path(root)
     tokens = TokenSource(np.random.default_rng([seed, 1]))
@@ -214,6 +237,8 @@ def write_nuscenes(
     unknown = sorted(set(locations) - set(LOCATIONS))
     if unknown:
         raise ValueError(f"unknown nuScenes locations {unknown}; the devkit knows {LOCATIONS}")
+    if back_step and not lane_connectors:
+        raise ValueError("back_step needs lane_connectors (the lanes' arcline paths)")
     grid = max(2, round(4 * scale))
 
     (root / version).mkdir(parents=True, exist_ok=True)
@@ -247,11 +272,13 @@ def write_nuscenes(
         drivable = _drivable(net)
         if images is not None:
             worlds[location] = nuscenes_images.road_world(net, drivable)
-        extra = _invalid_polygons(net) if invalid_polygons else None
+        extra = _extra_polygons(net, invalid_polygons, zero_area_rings)
         connector_tokens = TokenSource(np.random.default_rng([seed, 4, index]))
         document = build_map_json(
             net, tokens, drivable, extra, connector_tokens if lane_connectors else None
         )
+        if back_step:
+            add_back_step(document["arcline_path_3"], [r["token"] for r in document["lane"]])
         map_records[location] = {
             name: len(value) for name, value in document.items() if isinstance(value, list | dict)
         }
