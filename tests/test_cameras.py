@@ -18,12 +18,12 @@ from hypothesis import strategies as st
 
 from mapdata import CameraConfig, MapDataset
 from mapdata.cache.reader import MapCache
-from mapdata.cameras.config import DATASET_CAMERAS
 from mapdata.cameras.decode import reduction_factor
 from mapdata.cameras.jitter import colour_jitter, jitter_rng
 from mapdata.cameras.matrices import inverse_rigid, project, resize_intrinsics
 from mapdata.cameras.reader import CameraReader
 from mapdata.cameras.source import CameraSource
+from mapdata.converters.registry import get_profile
 from mapdata.errors import InputError
 from mapdata.types import CameraRecord, MapSample
 from tests.camera_caches import NUS_VERSION, CameraCaches, write_camera_caches
@@ -81,7 +81,7 @@ def test_nuscenes_ego2img_equals_the_devkit_projection(caches: CameraCaches, sca
         cloud += np.array(lidar_cs["translation"])[:, None]
         cloud = Quaternion(lidar_pose["rotation"]).rotation_matrix @ cloud
         cloud += np.array(lidar_pose["translation"])[:, None]
-        for k, name in enumerate(DATASET_CAMERAS["nuscenes"].order):
+        for k, name in enumerate(get_profile("nuscenes").cameras):
             assert inputs.names[k] == name
             cam = nusc.get("sample_data", record["data"][name])
             cam_pose = nusc.get("ego_pose", cam["ego_pose_token"])
@@ -168,7 +168,7 @@ def _fixture_sample(log_dir: Path, offset_ns: int) -> MapSample:
     (sample_pose,), _ = poses_at(poses, np.array([t]))
     (camera_pose,), _ = poses_at(poses, np.array([t + offset_ns]))
     cameras = []
-    for name in DATASET_CAMERAS["av2"].order:
+    for name in get_profile("av2").cameras:
         intrinsics, width, height = calibration.cameras[name]
         cameras.append(
             CameraRecord(
@@ -245,7 +245,7 @@ def test_batches_carry_every_camera_in_the_baseline_order(caches: CameraCaches) 
     # The pixels are the file's, RGB, at the returned size.
     sample = dataset[1]
     names = sample.cameras.names
-    assert names == DATASET_CAMERAS["nuscenes"].order
+    assert names == get_profile("nuscenes").cameras
     path = sample.cameras.paths[names.index("CAM_BACK")]
     assert "CAM_BACK/" in path.as_posix()
     bgr = cv2.resize(cv2.imread(str(path)), (width, height), interpolation=cv2.INTER_AREA)

@@ -7,6 +7,6 @@ Core and cache side only: no dataset devkit is imported here. Import the reader 
 
 from __future__ import annotations
 
-from mapdata.cameras.config import DATASET_CAMERAS, CameraConfig, DatasetCameras
+from mapdata.cameras.config import CameraConfig
 
-__all__ = ["DATASET_CAMERAS", "CameraConfig", "DatasetCameras"]
+__all__ = ["CameraConfig"]

@@ -1,5 +1,8 @@
-"""`CameraConfig`: how `MapDataset(..., cameras=...)` reads a sample's camera images, and the
-per-dataset defaults (camera order, image scale, ground height) in one table.
+"""`CameraConfig`: how `MapDataset(..., cameras=...)` reads a sample's camera images.
+
+The per-dataset defaults (camera order, image scale, the ground's height in the ego frame) are
+the dataset's profile (`mapdata.converters.<dataset>.profile`: `cameras`, `camera_scale`,
+`ego_ground_z`).
 
 The defaults are the paper's (MapGR, after MapTRv2): nuScenes images ×0.5; AV2 images padded
 to 2048 × 2048 (the smallest canvas that holds the portrait front camera and the landscape
@@ -22,13 +25,13 @@ class CameraConfig:
     """How to read the camera images of each sample.
 
     `scale`: resize factor applied to each camera's recorded image size (None: the dataset's
-    default, `DATASET_CAMERAS`). `pad_to`: (width, height) in recorded pixels of the canvas
-    every image is padded to before scaling (None: the smallest canvas holding every camera of
-    the first sample, so all images of a dataset share one size). `root`: the dataset root the
-    recorded image paths are relative to (None: the `dataset_root` the conversion recorded in
-    the cache's manifest). `colour_jitter`: strength of a seeded photometric augmentation
-    (brightness, contrast, saturation each drawn in [1 - j, 1 + j]; 0 = none); never
-    geometric, so the matrices stay exact. `seed`: its seed.
+    default, its profile's `camera_scale`). `pad_to`: (width, height) in recorded pixels of
+    the canvas every image is padded to before scaling (None: the smallest canvas holding
+    every camera of the first sample, so all images of a dataset share one size). `root`: the
+    dataset root the recorded image paths are relative to (None: the `dataset_root` the
+    conversion recorded in the cache's manifest). `colour_jitter`: strength of a seeded
+    photometric augmentation (brightness, contrast, saturation each drawn in [1 - j, 1 + j];
+    0 = none); never geometric, so the matrices stay exact. `seed`: its seed.
     """
 
     scale: float | None = None
@@ -60,47 +63,3 @@ class CameraConfig:
             raise ValueError(f"CameraConfig.colour_jitter must be in [0, 1), got {jitter!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"CameraConfig.seed must be an int >= 0, got {self.seed!r}")
-
-
-@dataclass(frozen=True)
-class DatasetCameras:
-    """A dataset's cameras as the baseline reads them: their order, the default image scale,
-    and the height of the ground in the ego frame (metres, z up)."""
-
-    order: tuple[str, ...]
-    scale: float
-    ego_ground_z: float
-
-
-# The baseline's camera order (MapTRv2's info pickles: nuScenes `cams` as the devkit's
-# CAM_FRONT ... CAM_BACK_RIGHT; AV2 its seven ring cameras), the paper's scale, and where the
-# ground is in the ego frame: nuScenes' ego frame lies on the ground (ego_pose z = 0, the
-# lidar ~1.8 m above it); AV2's sits at the rear axle, ~0.33 m above the road (the median map
-# height within 8 m of the ego in the four real fixture logs: -0.30 ... -0.34 m).
-DATASET_CAMERAS: dict[str, DatasetCameras] = {
-    "nuscenes": DatasetCameras(
-        order=(
-            "CAM_FRONT",
-            "CAM_FRONT_RIGHT",
-            "CAM_FRONT_LEFT",
-            "CAM_BACK",
-            "CAM_BACK_LEFT",
-            "CAM_BACK_RIGHT",
-        ),
-        scale=0.5,
-        ego_ground_z=0.0,
-    ),
-    "av2": DatasetCameras(
-        order=(
-            "ring_front_center",
-            "ring_front_right",
-            "ring_front_left",
-            "ring_rear_right",
-            "ring_rear_left",
-            "ring_side_right",
-            "ring_side_left",
-        ),
-        scale=0.3,
-        ego_ground_z=-0.33,
-    ),
-}

@@ -16,10 +16,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from mapdata.cameras.config import DATASET_CAMERAS, CameraConfig
+from mapdata.cameras.config import CameraConfig
 from mapdata.cameras.decode import read_image
 from mapdata.cameras.jitter import colour_jitter, jitter_rng
 from mapdata.cameras.matrices import ego2img, ego_from_gt, ground_z, resize_intrinsics
+from mapdata.converters.profile import DatasetProfile
+from mapdata.converters.registry import get_profile
 from mapdata.errors import InputError
 from mapdata.types import CameraRecord, MapSample
 
@@ -77,19 +79,19 @@ class CameraReader:
         root: str | Path,
         where: str | Path,
     ) -> None:
-        profile = DATASET_CAMERAS.get(dataset)
+        profile = _profile(dataset)
         if config.scale is None and profile is None:
             raise ValueError(
-                f"no default camera scale for dataset {dataset!r} "
-                f"(known: {sorted(DATASET_CAMERAS)}); give CameraConfig(scale=...)"
+                f"no profile of dataset {dataset!r}, so no default camera scale; give "
+                "CameraConfig(scale=...)"
             )
         self.dataset = dataset
         self.origin = origin
         self.config = config
         self.root = Path(root)
         self.where = Path(where)
-        self.scale = float(config.scale if config.scale is not None else profile.scale)  # type: ignore[union-attr]
-        self.order: tuple[str, ...] | None = profile.order if profile else None
+        self.scale = float(config.scale if config.scale is not None else profile.camera_scale)  # type: ignore[union-attr]
+        self.order: tuple[str, ...] | None = profile.cameras if profile else None
         self.ego_ground_z = profile.ego_ground_z if profile else 0.0
         self.pad: tuple[int, int] | None = config.pad_to
         self.epoch = 0
@@ -230,6 +232,15 @@ class CameraReader:
             ego2img=np.stack([r.ego2img for r in read]),
             ground_z=np.array([r.ground_z for r in read], dtype=np.float32),
         )
+
+
+def _profile(dataset: str) -> DatasetProfile | None:
+    """The dataset's profile (camera order and defaults); None for a dataset without one (a
+    synthetic test cache, say): its cameras keep their recorded order."""
+    try:
+        return get_profile(dataset)
+    except ValueError:
+        return None
 
 
 def _scaled(size: tuple[int, int], scale: float) -> tuple[int, int]:

@@ -27,7 +27,9 @@ class DatasetProfile:
     `maptr_dims` is the vertex size of the baseline's GT annotation (nuScenes 2, AV2 3 with z);
     `baseline_origin` the GT frame its annotation is in (the `--origin` a cache must have for
     the MapTR export); `cameras` the baseline's camera names in its order (the order the model
-    sees the images in); `eval_interval` the protocol's frame selection (every Nth frame of the
+    sees the images in); `camera_scale` the paper's resize factor of the recorded images and
+    `ego_ground_z` the ground's height in the ego frame (metres; the camera reader's defaults,
+    docs/cameras.md); `eval_interval` the protocol's frame selection (every Nth frame of the
     split sorted by timestamp; 1 is every frame) and `eval_protocol` its wording;
     `sample_id_format` how a sample id is made and `maptr_token_separator` what joins the id's
     two parts in the baseline's sample token (None: the token is the sample id itself).
@@ -38,6 +40,8 @@ class DatasetProfile:
     maptr_dims: int
     baseline_origin: str
     cameras: tuple[str, ...]
+    camera_scale: float
+    ego_ground_z: float
     eval_interval: int
     eval_protocol: str
     sample_id_format: str

@@ -20,6 +20,12 @@ PROFILE = DatasetProfile(
         "ring_side_right",
         "ring_side_left",
     ),
+    # The papers' AV2 images: padded to 2048 x 2048 (the canvas holding the portrait front
+    # camera and the landscape others), then x0.3.
+    camera_scale=0.3,
+    # The ego frame sits at the rear axle: the map lies -0.30 ... -0.34 m below it within 8 m
+    # of the ego (median per log, the four real fixture logs).
+    ego_ground_z=-0.33,
     eval_interval=4,
     eval_protocol="every 4th frame of the split sorted by time",
     sample_id_format="{log_id}/{timestamp_ns}",

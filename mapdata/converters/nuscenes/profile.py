@@ -18,6 +18,10 @@ PROFILE = DatasetProfile(
         "CAM_BACK_LEFT",
         "CAM_BACK_RIGHT",
     ),
+    # The papers' nuScenes images: 1600 x 900 x0.5.
+    camera_scale=0.5,
+    # The ego frame lies on the ground (nuScenes ego poses have z = 0).
+    ego_ground_z=0.0,
     eval_interval=1,
     eval_protocol="every key frame",
     sample_id_format="{sample_token}",
