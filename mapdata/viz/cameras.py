@@ -22,6 +22,8 @@ from mapdata.viz.render import Predictions, render_sample
 
 NEAR_M = 0.5  # metres in front of the camera where lines are cut
 BLANK = (236, 236, 236)  # a camera without its image
+HORIZON = (170, 170, 170)  # drawn on a blank canvas, to show where the camera looks
+HORIZON_M = 10_000.0  # the ground this far away stands for the horizon
 GAP = 6  # px between camera tiles
 LABEL_FONT = 0.45
 GT_WIDTH = 2
@@ -73,6 +75,14 @@ def image_runs(points: np.ndarray, ego2img: np.ndarray, near: float = NEAR_M) ->
     return [run[:, :2] / run[:, 2:3] for run in runs if len(run) >= 2]
 
 
+def _horizon(ground_z: float) -> np.ndarray:
+    """A ring of ground points `HORIZON_M` away all around (their image is the horizon)."""
+    angles = np.linspace(-np.pi, np.pi, 721)
+    ring = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], 1) * HORIZON_M
+    ring[:, 2] = ground_z
+    return ring
+
+
 def _on_ground(polyline: np.ndarray, ground_z: float, flat: bool) -> np.ndarray:
     line = np.asarray(polyline, np.float64)
     points = np.zeros((len(line), 3))
@@ -92,6 +102,8 @@ def draw_view(
     width, height = view.size
     if view.image is None:
         tile = np.full((height, width, 3), BLANK, np.uint8)
+        for run in image_runs(_horizon(ground_z), view.ego2img):
+            draw.polyline(tile, _bounded(run), HORIZON, 1)
     else:
         tile = np.ascontiguousarray(view.image)
     flat = not any(np.asarray(p)[:, 2].any() for p in sample.instance_polyline if len(p))
