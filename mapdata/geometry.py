@@ -128,7 +128,7 @@ def oriented_rings(polygon: shapely.Polygon, exterior_cw: bool) -> list[shapely.
 def polygon_outlines(
     geom: BaseGeometry, box: shapely.Polygon, exterior_cw: bool
 ) -> list[np.ndarray]:
-    """Outline lines of every polygon of `geom` (GT_SPEC ped-crossing / boundary rule).
+    """Outline lines of every polygon of `geom` (docs/gt_rules.md ped-crossing / boundary rule).
 
     Each polygon's exterior is oriented clockwise (or counter-clockwise when exterior_cw is
     False) and its holes the other way; each ring is intersected with `box` and line-merged;

@@ -1,7 +1,7 @@
 """Batched geometry steps both converters share: one shapely 2 call over many geometries.
 
 The ROI type and margin, shapely type ids, grouping of rows by owner, per-frame SE(3) moves,
-and the cut / line-merge / explode step of the outline rules (GT_SPEC). `mapdata.geometry`
+and the cut / line-merge / explode step of the outline rules (docs/gt_rules.md). `mapdata.geometry`
 holds the per-frame steps (frames, patches, outlines of one union) built on these.
 """
 
@@ -14,7 +14,7 @@ import shapely
 
 Roi = tuple[float, float, float, float]
 # m: crossing rings are cut by the ROI grown by it (nuScenes) or shrunk by it (AV2), boundaries
-# by the ROI shrunk by it (GT_SPEC).
+# by the ROI shrunk by it (docs/gt_rules.md, "nuScenes rules" 2 and 3).
 ROI_MARGIN = 0.2
 LINESTRING = shapely.GeometryType.LINESTRING
 MULTILINESTRING = shapely.GeometryType.MULTILINESTRING
@@ -63,7 +63,7 @@ def line_parts(geoms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def cut_merge_explode(lines: np.ndarray, box: shapely.Polygon) -> tuple[np.ndarray, np.ndarray]:
     """Cut lines by a box, line-merge each multi-part cut, explode into LineStrings.
 
-    Returns the parts in order and the index of the input line of each (GT_SPEC outline rule).
+    Returns the parts in order and the index of the input line of each (the outline rules).
     """
     cut = shapely.intersection(lines, box)
     multi = shapely.get_type_id(cut) == MULTILINESTRING

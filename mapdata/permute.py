@@ -1,4 +1,4 @@
-"""Permutation-equivalent orderings of map instances (GT_SPEC.md, "Permutation-equivalent GT").
+"""Permutation-equivalent orderings of instances (docs/gt_rules.md, "Permutation-equivalent GT").
 
 A line and its reverse are the same element; a closed ring is the same from any start vertex.
 Training matches a prediction against the best of these orderings. Fully deterministic.
@@ -25,7 +25,7 @@ def ring_shifts(num_vertices: int, limit: int) -> np.ndarray:
     """Which rotations of a ring of `num_vertices` distinct vertices to keep, in order.
 
     All of them when they fit; else `limit` evenly spaced ones, identity first (the FIX of
-    GT_SPEC: the baseline picks them at random).
+    docs/gt_rules.md, "Permutation-equivalent GT": the baseline picks them at random).
     """
     if num_vertices <= limit:
         return np.arange(num_vertices)

@@ -1,4 +1,4 @@
-"""Multi-class BEV masks (GT_SPEC.md, "Rasterized BEV masks"): the global target of MapGR's GRL.
+"""Multi-class BEV masks (docs/gt_rules.md, "Rasterized BEV masks"): the target of MapGR's GRL.
 
 Row 0 is the front edge (x = x_max) and column 0 the left edge (y = y_max), so the image reads
 as a top-down view with the vehicle heading up. Pixel (r, c) covers

@@ -110,7 +110,7 @@ class GTConfig:
 
     @property
     def has_centerline(self) -> bool:
-        """Whether the optional class 3 is built (GT_SPEC rule 4 of each dataset)."""
+        """Whether the optional class 3 is built (docs/gt_rules.md, "Classes")."""
         return "centerline" in self.classes
 
     @property
@@ -180,7 +180,7 @@ class CameraRecord:
 class MapSample:
     """One cached sample: metadata, instances and their fixed-number points, and the mask.
 
-    Field names match the cache columns (DESIGN.md, "Cache format"). Instance arrays:
+    Field names match the cache columns (docs/design.md, "Cache format"). Instance arrays:
     instance_class int8 [N], instance_closed bool [N], instance_polyline a list of N float32
     [K_i, 3] arrays (z = 0 for 2D datasets), instance_points float32 [N, num_points, 3],
     mask uint8 [C, H, W].

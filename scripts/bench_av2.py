@@ -6,7 +6,7 @@
 Frames come from the logs' poses at 10 Hz (the fixtures have no sensor files). Each timing is
 the median over interleaved rounds of CPU seconds of this process (one thread, so other load on
 a shared machine disturbs it less than wall time; wall time is printed beside it), for the
-three classes and for the four (with centerlines, GT_SPEC AV2 rule 4):
+three classes and for the four (with centerlines, docs/gt_rules.md AV2 rule 4):
 - `fast GT`: index each log's map, then all its frames' instances (`log_instances`);
 - `fast sample`: the same plus the core's `make_sample` (resample + rasterize), i.e. a whole
   `convert_task` minus file reading: the end-to-end rate;

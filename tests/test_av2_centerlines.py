@@ -1,4 +1,4 @@
-"""AV2 centerlines (GT_SPEC "Argoverse 2 rules", 4.): av2's centerline, junction scenes, reference.
+"""AV2 centerlines (docs/gt_rules.md, "Argoverse 2 rules" 4): av2's line, junctions, reference.
 
 Synthetic logs with lane-change junctions exercise the path enumeration; the literal reference
 (tests/reference/av2.py) is the judge. The real fixtures are compared frame by frame in

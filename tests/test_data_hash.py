@@ -1,6 +1,6 @@
 """Pinned data hashes of real conversions: refactors must leave the GT bit-identical.
 
-The hashes cover the cache's data columns (DESIGN.md's contract), row by row in cache order,
+The hashes cover the data columns (docs/design.md, "Cache format"), row by row in cache order,
 not the Parquet bytes or the manifest, so a format-version bump that only adds columns or
 metadata keeps them. A change here means the GT changed: justify it in the commit and docs.
 """

@@ -3,7 +3,7 @@
 `BaselineLines` below restates the formulas of hustvl/MapTR (branch maptrv2,
 `av2_offlinemap_dataset.py` / `nuscenes_offlinemap_dataset.py`) line for line in numpy and
 shapely, per instance and per point, with three documented changes: `np.random.choice` of ring
-rotations becomes the evenly spaced choice (GT_SPEC's FIX), z is clamped only for 3D lines,
+rotations becomes the evenly spaced choice (docs/gt_rules.md), z is clamped only for 3D lines,
 and `start_end_points` clamps each column by its own axis.
 """
 

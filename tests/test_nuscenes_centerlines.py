@@ -1,4 +1,4 @@
-"""nuScenes centerlines (GT_SPEC "nuScenes rules" 4): indexed path against the literal reference.
+"""nuScenes centerlines (docs/gt_rules.md, "nuScenes rules" 4): indexed path against the reference.
 
 On a synthetic map with lane connectors (arcline paths and connectivity read and discretized by
 the real devkit), at random poses and both origins: the same centerlines, in the same order,

@@ -1,4 +1,4 @@
-"""Permutation-equivalent orderings: hand-computed cases and the GT_SPEC properties."""
+"""Permutation-equivalent orderings: hand-computed cases and the properties of docs/gt_rules.md."""
 
 from __future__ import annotations
 
@@ -117,7 +117,7 @@ def test_ordering_properties(items: list, num_points: int, mode: str) -> None:
 
 
 def _literal_rotation(ring: np.ndarray, shift: int, num_points: int) -> np.ndarray:
-    """GT_SPEC read literally: roll the distinct vertices, re-close, resample."""
+    """docs/gt_rules.md read literally: roll the distinct vertices, re-close, resample."""
     rolled = np.roll(ring[:-1], shift, axis=0)
     return resample([np.concatenate([rolled, rolled[:1]])], num_points)[0].astype(np.float32)
 

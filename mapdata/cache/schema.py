@@ -1,6 +1,6 @@
 """The Arrow schema of a cache shard and the MapSample <-> Arrow table conversion.
 
-The column names and types are the contract of DESIGN.md ("Cache format"). Conversion works on
+The column names and types are the contract of docs/design.md ("Cache format"). Conversion works on
 whole batches with flat numpy buffers and offsets (no per-value Python objects), so that writing
 and reading stay fast.
 """

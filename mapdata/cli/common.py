@@ -59,7 +59,7 @@ def parse_classes(text: str) -> tuple[str, ...]:
 
 
 def add_conversion_options(parser: argparse.ArgumentParser, default_origin: str) -> None:
-    """The options every converter CLI shares (DESIGN.md, "Command-line contract")."""
+    """The options every converter CLI shares (docs/design.md, "Command-line contract")."""
     defaults = GTConfig()
     group = parser.add_argument_group("ground truth")
     group.add_argument(

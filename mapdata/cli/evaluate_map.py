@@ -4,7 +4,7 @@
                  [--json OUT] [--workers N] [--interval K] [--interval-scope split|scene]
                  [--classes divider,ped_crossing,boundary]
 
-Prints a table (AP per class per threshold, mAP_1, mAP_2) and writes the JSON of DESIGN.md.
+Prints a table (AP per class per threshold, mAP_1, mAP_2) and writes the JSON of docs/design.md.
 Scores every class of the GT cache (its config's classes; four with centerlines), mAP over
 those; a prediction of a class the cache lacks exits 2 naming it. `--classes` scores only
 the named classes (each must be in the cache) and ignores the predictions of every other

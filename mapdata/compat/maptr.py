@@ -8,7 +8,7 @@ metric, clamped to the patch, padded with -10000; a centerline gets its forward 
 as the baseline's `_v2` special-cases label 3) in that code base's axes, and a one-channel
 BEV mask drawn with truncated integer pixel coordinates. docs/cache.md lists every difference
 from our own masks. Our orderings are deterministic where the baseline samples ring rotations
-at random (GT_SPEC's FIX).
+at random (docs/gt_rules.md, "Permutation-equivalent GT").
 """
 
 from __future__ import annotations

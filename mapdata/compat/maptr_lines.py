@@ -9,7 +9,7 @@ nuScenes one). Differences, all deliberate (docs/maptr.md):
 
 - ring rotations are deterministic: where the baseline draws `fixed_num - 1` of a ring's
   rotations at random (`_v2`, `_v3`), we keep evenly spaced ones, identity first
-  (`mapdata.permute.ring_shifts`, GT_SPEC's FIX);
+  (`mapdata.permute.ring_shifts`, docs/gt_rules.md, "Permutation-equivalent GT");
 - 2D and 3D lines alike: z is clamped to [min_z, max_z] only when the lines have z (the AV2
   variant always clamps column 2, the nuScenes one never);
 - `start_end_points` of 3D lines clamps x, y and z columns by their own bounds (the baseline

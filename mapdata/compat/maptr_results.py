@@ -1,4 +1,4 @@
-"""A MapTR-family result JSON as mapdata's predictions (DESIGN.md, "Predictions file").
+"""A MapTR-family result JSON as mapdata's predictions (docs/design.md, "Predictions file").
 
 The baseline's `_format_bbox` writes `{"meta": ..., "results": [{"sample_token": str,
 "vectors": [{"pts": [[x, y(, z)], ...], "pts_num": int, "cls_name": str, "type": int,

@@ -1,6 +1,6 @@
 """An insertion-ordered directed graph of lane vertices and its root-to-leaf simple paths.
 
-The chaining step of GT_SPEC's AV2 dividers and of both datasets' centerlines: polylines become
+The chaining of AV2 dividers and all centerlines (docs/gt_rules.md, rules 1, 4): polylines become
 edges of a graph keyed by rounded vertices, and every simple path from a root (in-degree 0) to a
 leaf (out-degree 0) becomes a line. Nodes, successors and roots keep insertion order, so the paths
 come out in the order the baseline's networkx walk (`DiGraph` + `all_simple_paths`) yields them,

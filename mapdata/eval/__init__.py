@@ -1,4 +1,4 @@
-"""Chamfer-distance AP evaluation of vectorized map predictions (GT_SPEC, "Evaluation")."""
+"""Chamfer-distance AP evaluation of vectorized map predictions (docs/gt_rules.md, "Evaluation")."""
 
 from mapdata.eval.ap import DEFAULT_THRESHOLDS, MAP1_THRESHOLDS, MAP2_THRESHOLDS, EvalResult
 from mapdata.eval.evaluator import evaluate

@@ -1,4 +1,4 @@
-"""Pooled VOC-area average precision and the evaluation result (DESIGN.md JSON shape)."""
+"""Pooled VOC-area average precision and the result (docs/design.md, "Predictions file")."""
 
 from __future__ import annotations
 
@@ -55,7 +55,7 @@ class EvalResult:
     num_pred: dict[str, int]
 
     def to_json_dict(self) -> dict[str, Any]:
-        """The `evaluate_map --json` document of DESIGN.md."""
+        """The `evaluate_map --json` document (docs/design.md, "Predictions file")."""
         return {
             "ap": {
                 name: {threshold_key(t): value for t, value in per_threshold.items()}

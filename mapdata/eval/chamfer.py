@@ -1,6 +1,6 @@
 """Chamfer distance between resampled lines, batched, with cheap lower bounds for pruning.
 
-CD(P, G) = 1/2 (mean_p min_g |p - g| + mean_g min_p |p - g|) (GT_SPEC, "Evaluation").
+CD(P, G) = 1/2 (mean_p min_g |p - g| + mean_g min_p |p - g|) (docs/gt_rules.md, "Evaluation").
 Lines are given as contiguous x and y arrays [N, M] (M resampled points each).
 
 Two ways to compute it for a batch of (P, G) pairs:

@@ -76,7 +76,7 @@ def evaluate(
     gt_source: str = "<gt>",
     pred_source: str = "<predictions>",
 ) -> EvalResult:
-    """AP per class and threshold, mAP_1 and mAP_2 (GT_SPEC, "Evaluation").
+    """AP per class and threshold, mAP_1 and mAP_2 (docs/gt_rules.md, "Evaluation").
 
     `classes` names the scored classes (a GT cache's `config.classes`, or a subset): AP for
     each, mAPs over them. GT of other classes is not scored; a prediction of another class is

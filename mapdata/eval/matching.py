@@ -2,7 +2,7 @@
 
 For every prediction: its nearest GT by Chamfer distance among the GT of the same frame and
 class, then, per threshold tau, a true positive if that CD <= tau and no higher-scored
-prediction of the frame took the same GT (no fall-back to a second-best GT), as GT_SPEC says.
+prediction of the frame took the same GT (no fall-back; docs/gt_rules.md, "Evaluation").
 
 Pairs are pruned before any distance is computed, by two lower bounds of the CD (gap of the
 line boxes, then the chunk-box bound of `chamfer`): a pruned pair has CD > max tau, so it can

@@ -1,4 +1,4 @@
-"""The predictions file (DESIGN.md, "Predictions file"): write and validated read.
+"""The predictions file (docs/design.md, "Predictions file"): write and validated read.
 
 Parquet, one row per sample: sample_id string; pred_class list<int8>; pred_score
 list<float32>; pred_polyline list<list<fixed_size_list<float32>[2]>> (x, y in the cache's GT

@@ -1,6 +1,6 @@
 """Lane arcline paths, lane connectors and connectivity of a synthetic road network (opt-in).
 
-What the centerline rule reads from a nuScenes map (GT_SPEC "nuScenes rules" 4), in the devkit's
+What the centerline rule reads from a nuScenes map (docs/gt_rules.md, "nuScenes rules" 4), in the
 own format: `arcline_path_3` (per lane or connector, a list of arcline paths: start pose,
 shape, radius, three segment lengths) and `connectivity` (per record, incoming and outgoing
 tokens). Each lane's path runs along its centreline as one circular arc (or straight piece) per

@@ -41,7 +41,7 @@ def load_sample(
 
 
 def load_predictions(path: str | Path, sample_id: str) -> Predictions | None:
-    """This sample's predictions from a predictions file (DESIGN.md), None when the file has
+    """This sample's predictions from a predictions file (docs/design.md), None when the file has
     no row for it. The file is validated as the evaluator validates it."""
     return read_predictions(path).get(sample_id)
 

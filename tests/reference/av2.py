@@ -1,4 +1,4 @@
-"""The literal, slow reference of GT_SPEC "Argoverse 2 rules", for checking the fast converter.
+"""The literal, slow reference of docs/gt_rules.md, "Argoverse 2 rules", to check the converter.
 
 Written straight from the spec: per-record loops over the whole map, no spatial index, no
 caching, networkx for the divider and centerline graphs, shapely calls one geometry at a time,

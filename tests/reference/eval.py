@@ -1,6 +1,6 @@
 """The literal reference of the Chamfer-AP metric (python loops, shapely).
 
-`reference_evaluate` follows GT_SPEC "Evaluation" line by line, in the baseline's style: shapely
+`reference_evaluate` follows docs/gt_rules.md, "Evaluation", line by line, baseline style: shapely
 `interpolate` at 100 arc-length distances, one distance matrix per (prediction, GT) pair,
 nearest GT by a strict `<` scan, greedy matching in score order per frame, a pooled ranking
 and the VOC area by explicit loops. No pruning, no batching: it is the yardstick the fast path

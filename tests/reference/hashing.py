@@ -1,6 +1,6 @@
 """The data hash of a cache: its data columns, row by row in cache order, type and values.
 
-The hashes cover the cache's data columns (DESIGN.md's contract), not the Parquet bytes or the
+The hashes cover the data columns (docs/design.md, "Cache format"), not the Parquet bytes or the
 manifest, so a format-version bump that only adds columns or metadata keeps them.
 `without_classes_from` drops instances of the higher class ids (and their mask channels), so a
 four-class cache can be compared with a three-class one.

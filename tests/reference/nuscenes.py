@@ -1,6 +1,6 @@
-"""Literal reference of GT_SPEC's nuScenes rules: loops over every record of each layer.
+"""Literal reference of docs/gt_rules.md's nuScenes rules: loops over every record of each layer.
 
-Written straight from ../shared/docs/GT_SPEC.md ("Frame and region of interest", "nuScenes
+Written straight from docs/gt_rules.md ("Frame and region of interest", "nuScenes
 rules"), the way the baseline does it: per sample, extract every record with the devkit, test
 validity, clip it to the rotated patch, move it with shapely.affinity, then union and outline.
 It shares no code with mapdata's core on purpose; the indexed converter is tested against it.
@@ -33,7 +33,7 @@ def _yaw_of_axis(rotation: np.ndarray, axis: int) -> float:
 
 
 class ReferenceFrame:
-    """The patch and the global -> GT-frame move, as GT_SPEC defines them.
+    """The patch and the global -> GT-frame move, as docs/gt_rules.md defines them.
 
     origin "ego": centred on the ego, rotated by the ego's yaw. origin "lidar": the baseline's
     construction literally: a box in the lidar's yaw frame (x right, y forward) rotated by the

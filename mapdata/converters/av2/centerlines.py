@@ -1,4 +1,4 @@
-"""AV2 lane-segment centerlines and their chaining (GT_SPEC "Argoverse 2 rules", 4. Centerline).
+"""AV2 lane-segment centerlines and their chaining (docs/gt_rules.md, "Argoverse 2 rules" 4).
 
 A centerline is av2's `ArgoverseStaticMap.get_lane_segment_centerline`: both boundaries
 resampled at `NUM_CENTERLINE_INTERP_PTS` points equally spaced by chordal arc length
@@ -52,7 +52,7 @@ def lane_centerlines(left: Sequence[np.ndarray], right: Sequence[np.ndarray]) ->
     """[N, 10, 3] centerlines of lane segments (boundaries [K, 3], K >= 2), rounded to 1 mm.
 
     av2's `compute_midpoint_line` for boundaries of at least two vertices (the map reader refuses
-    shorter ones), then GT_SPEC's rounding.
+    shorter ones), then the 1 mm rounding of docs/gt_rules.md, AV2 rule 4.
     """
     if not left:
         return np.zeros((0, NUM_CENTERLINE_INTERP_PTS, 3))

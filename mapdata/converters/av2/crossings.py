@@ -1,4 +1,4 @@
-"""AV2 pedestrian crossings (GT_SPEC "Argoverse 2 rules", 2.): merge, then outline.
+"""AV2 pedestrian crossings (docs/gt_rules.md "Argoverse 2 rules", 2.): merge, then outline.
 
 Neighbouring crossings whose long axes are parallel are merged (a bounding-box test, as an
 STRtree query gives); the long axis is the one of shapely 1.8's minimum rotated rectangle,

@@ -1,4 +1,4 @@
-"""AV2 divider selection and chaining (GT_SPEC "Argoverse 2 rules", 1. Divider), dataset-agnostic.
+"""AV2 divider selection and chaining (docs/gt_rules.md, "Argoverse 2 rules" 1), dataset-agnostic.
 
 Input is the lane segments that intersect the patch, in the map file's order. Boundaries shared
 by two neighbours are kept once, then the left and the right boundaries are each chained into

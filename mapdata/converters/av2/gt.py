@@ -1,4 +1,4 @@
-"""AV2 map instances (GT_SPEC "Argoverse 2 rules") for all frames of a log, batched.
+"""AV2 map instances (docs/gt_rules.md "Argoverse 2 rules") for all frames of a log, batched.
 
 Geometry is clipped in 2D in the city frame, then every vertex is moved with the full SE(3)
 inverse of city_from_ego, so z is the map's height relative to the ego. Instances come out as
@@ -102,7 +102,7 @@ def _clip_move_dedup(
     """Chains (city-frame LineStrings per frame) clipped, moved to the ego frame, de-duplicated.
 
     Each part of a clipped chain is a line; a later line whose 1 m buffer has IoU >= 0.9 with
-    an already kept one of its frame is dropped (GT_SPEC AV2 rules 1 and 4).
+    an already kept one of its frame is dropped (docs/gt_rules.md, "Argoverse 2 rules" 1 and 4).
     """
     path_frame = np.repeat(np.arange(len(paths)), [len(p) for p in paths])
     result: list[list[np.ndarray]] = [[] for _ in paths]
@@ -227,7 +227,7 @@ def log_instances(
     config: GTConfig,
     frame_ids: Sequence[str] | None = None,
 ) -> list[list[MapInstance]]:
-    """Map instances of every frame (city_from_ego [F, 4, 4]), in GT_SPEC's class order.
+    """Map instances of every frame (city_from_ego [F, 4, 4]), in class order (docs/gt_rules.md).
 
     `frame_ids` name the frames in errors (a frame past the lane graph's path bound).
     """

@@ -2,7 +2,7 @@
 
 Per frame the converter only asks the trees which records' shapes touch the patch, then sorts
 the answer back into the map file's order, so the index changes nothing about the results or
-their order (GT_SPEC: the first kept line wins). Divider and centerline chains depend only on
+their order (docs/gt_rules.md, "Argoverse 2 rules": the first kept line wins). Chains depend only on
 which lane segments touch the patch, so they are memoized per selection: consecutive frames
 mostly see the same segments and share the graph walk.
 """

@@ -12,7 +12,7 @@ from pathlib import Path
 from mapdata.converters.av2.frames import POSES_FILE
 from mapdata.errors import InputError
 
-# Logs the baseline drops for broken maps (GT_SPEC "Argoverse 2 rules").
+# Logs the baseline drops for broken maps (docs/gt_rules.md "Argoverse 2 rules").
 FAILED_LOGS: tuple[str, ...] = (
     "75e8adad-50a6-3245-8726-5e612db3d165",
     "54bc6dbc-ebfb-3fba-b5b3-57f88b4b79ca",

@@ -1,4 +1,4 @@
-"""Chaining of frames' clipped lane centerlines into root-to-leaf paths (GT_SPEC nuScenes 4).
+"""Frames' clipped lane centerlines chained into root-to-leaf paths (docs/gt_rules.md, nuScenes 4).
 
 Each frame's graph has a node per vertex rounded to 1 mm (GT frame), an edge along each
 consecutive vertex pair of every clipped part, and an edge from the end of each kept incoming

@@ -1,6 +1,6 @@
 """Per-map index of the lane centerlines, and the centerline rule applied to a scene's frames.
 
-GT_SPEC "nuScenes rules" 4. Once per map: the `lane_connector` then `lane` records in file order,
+docs/gt_rules.md, "nuScenes rules" 4. Per map: the `lane_connector`, `lane` records in file order,
 their polygons (validated once, indexed in an STRtree), every lane's devkit discretization
 (`discretize_lanes`, 0.5 m, 2D, rounded to 1 mm in global coordinates) and its incoming and
 outgoing records (`get_incoming_lane_ids` / `get_outgoing_lane_ids`). Per scene: one patch

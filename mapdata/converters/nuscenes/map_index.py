@@ -4,7 +4,7 @@ Each map's divider lines and ped-crossing, road-segment and lane polygons are ex
 (in map-file record order) and validated once. Dividers, crossings and the chunked map-wide
 outline of union(road segments, lanes) share one shapely STRtree. Per sample only what truly
 intersects the patch is taken, re-sorted into order, moved, clipped, unioned (crossings) and
-outlined with vectorized shapely 2 calls (GT_SPEC "nuScenes rules"). The optional centerline
+outlined with vectorized shapely 2 (docs/gt_rules.md, "nuScenes rules"). The optional centerline
 class has its own per-map index (`centerline_index`), built only when asked for.
 """
 

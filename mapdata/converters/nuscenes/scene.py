@@ -1,6 +1,6 @@
 """One nuScenes scene to MapSamples: poses, calibrations and cameras per sample, map GT per scene.
 
-GT rules: GT_SPEC "nuScenes rules", applied by `map_index.MapIndex` to all samples of a scene in
+GT rules: docs/gt_rules.md, "nuScenes rules", applied by `map_index.MapIndex` to all samples in
 one call. A sample with no map element in its patch is kept with zero instances; a sample
 without the lidar or a camera is a counted discard. Each sample also records what an
 info-pickle export needs: per camera its sample_data token and the ego pose at the image's
