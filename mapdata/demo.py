@@ -3,9 +3,15 @@
 Writes a synthetic nuScenes dataset (official layout, loaded by the real devkit) and a
 synthetic Argoverse 2 split (sensor layout, read with the real av2 package), converts both
 with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`) with the demo's
-overrides (`DEMO_TRAIN_OPTIONS`), evaluates its predictions with `evaluate_map`, renders pictures
-with `mapdata show`, and prints where everything is. Each step is the same function call as its
-command line.
+overrides (`DEMO_TRAIN_OPTIONS`), evaluates its predictions with `evaluate_map`, renders
+pictures with `mapdata show`, goes through the MapTR code base's files (`export_maptr`, a
+results file in MapTR's format, `import_maptr_results`, `evaluate_map`), and prints where
+everything is. Each stage is one entry of `STAGES` and calls the same functions as the
+command lines.
+
+The bundled trainer reads a copy of the cached GT mask (`--no-degrade`: the clean copy), not
+camera images: it is a control that exercises decoder, losses, GRL, GRG and training, not a
+camera model (docs/mapgr.md).
 """
 
 from __future__ import annotations
@@ -15,9 +21,21 @@ import json
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from mapdata.cli import evaluate_map, prepare_av2, prepare_nuscenes, show, train_mapgr
+from mapdata.cache.reader import MapCache
+from mapdata.cli import (
+    evaluate_map,
+    export_maptr,
+    import_maptr_results,
+    prepare_av2,
+    prepare_nuscenes,
+    show,
+    train_mapgr,
+)
+from mapdata.compat.maptr_results_writer import write_maptr_results
+from mapdata.eval import read_predictions
 from mapdata.mapgr.presets import PRESETS
 from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_split
 from mapdata.synthetic.nuscenes import write_nuscenes
@@ -27,134 +45,185 @@ NUSCENES_VERSION = "v1.0-mini"
 DEMO_PRESET = "cpu-small"
 # The demo's train_mapgr options over the preset (the ablation keeps the preset as it is): the
 # clean cached mask as input (the degradation's instance dropout teaches lines where the mask
-# shows none) and a lower peak lr, best of 1e-3 ... 4e-3 on clean input (docs/mapgr.md).
+# shows none) and a lower peak lr (docs/mapgr.md, "The demo's training stage", says how both
+# were chosen and what the train-side hold-out confirmed).
 DEMO_TRAIN_OPTIONS = ("--no-degrade", "--lr", "1.5e-3")
-# Training steps: 1,200 reach mAP_2 0.515 on mini_val (1,000: 0.498) in about four minutes of
-# one core (docs/mapgr.md).
+# Training steps: about four minutes of one core (docs/mapgr.md).
 DEMO_STEPS = 1200
 # The nuScenes mini_val frame the demo pictures: one with pedestrian crossings.
 DEMO_PICTURE_INDEX = 20
 
 
-def _step(title: str, command: Callable[[list[str]], int], argv: list[str]) -> None:
-    """Run one command-line step; stop the demo with its exit code if it fails."""
+@dataclass
+class DemoRun:
+    """What the stages share: the options, and the paths each stage leaves for the next ones
+    (and for the final listing, in insertion order)."""
+
+    out: Path
+    steps: int
+    workers: int
+    seed: int
+    threads: int
+    paths: dict[str, Path] = field(default_factory=dict)
+
+
+def run_command(title: str, command: Callable[[list[str]], int], argv: list[str]) -> None:
+    """Run one command line's `main`; stop the demo with its exit code if it fails."""
     print(f"\n== {title}\n$ {command.__module__.rsplit('.', 1)[-1]} {' '.join(argv)}", flush=True)
     code = command(argv)
     if code != 0:
         raise SystemExit(code)
 
 
-def _write_datasets(out: Path, seed: int) -> tuple[Path, Path]:
+def write_datasets(run: DemoRun) -> None:
+    """The synthetic nuScenes (8 scenes: 6 mini_train, 2 mini_val) and AV2 (2 val logs)."""
     print("== writing synthetic datasets", flush=True)
     nuscenes = write_nuscenes(
-        out / "data" / "nuscenes",
+        run.out / "data" / "nuscenes",
         version=NUSCENES_VERSION,
-        seed=seed,
+        seed=run.seed,
         num_scenes=8,
         samples_per_scene=20,
     )
     scenes = sum(len(names) for names in nuscenes.scene_names.values())
     print(f"nuScenes: {nuscenes.num_samples} samples in {scenes} scenes at {nuscenes.root}")
     logs = [
-        SyntheticAv2Log(f"demo-log-{i:02d}", seed=seed + i, city=city, num_sweeps=30)
+        SyntheticAv2Log(f"demo-log-{i:02d}", seed=run.seed + i, city=city, num_sweeps=30)
         for i, city in enumerate(["PIT", "MIA"])
     ]
-    av2_split = write_av2_split(out / "data" / "av2", "val", logs)
+    av2_split = write_av2_split(run.out / "data" / "av2", "val", logs)
     print(f"Argoverse 2: {len(logs)} sensor logs at {av2_split}")
-    return nuscenes.root, av2_split.parent
+    run.paths["nuscenes_root"] = nuscenes.root
+    run.paths["av2_root"] = av2_split.parent
+
+
+def convert(run: DemoRun) -> None:
+    """Three caches: nuScenes mini_train and mini_val, AV2 val (sensor frames)."""
+    common = ["--workers", str(run.workers), "--overwrite"]
+    for split in ("mini_train", "mini_val"):
+        cache = run.out / "cache" / f"nuscenes-{split}"
+        root = str(run.paths["nuscenes_root"])
+        run_command(
+            f"prepare_nuscenes ({split})",
+            prepare_nuscenes.main,
+            ["--root", root, "--version", NUSCENES_VERSION, "--split", split]
+            + ["--out", str(cache), *common],
+        )
+        run.paths[f"nuscenes_{split.removeprefix('mini_')}"] = cache
+    cache = run.out / "cache" / "av2-val"
+    run_command(
+        "prepare_av2 (val, sensor frames)",
+        prepare_av2.main,
+        ["--root", str(run.paths["av2_root"]), "--split", "val", "--out", str(cache), *common],
+    )
+    run.paths["av2_val"] = cache
+
+
+def train(run: DemoRun) -> None:
+    """MapGR `cpu-small` on mini_train, validated on mini_val; keeps the last predictions."""
+    run_dir = run.out / "runs" / "mapgr"
+    run_command(
+        f"train_mapgr (preset {DEMO_PRESET}: {PRESETS[DEMO_PRESET].description}; "
+        f"demo options {' '.join(DEMO_TRAIN_OPTIONS)}; input: a copy of the GT mask, "
+        "not cameras)",
+        train_mapgr.main,
+        ["--data", str(run.paths["nuscenes_train"]), "--val-data", str(run.paths["nuscenes_val"])]
+        + ["--out", str(run_dir), "--preset", DEMO_PRESET, "--steps", str(run.steps)]
+        + ["--seed", str(run.seed), "--threads", str(run.threads), "--overwrite"]
+        + list(DEMO_TRAIN_OPTIONS),
+    )
+    run.paths["run"] = run_dir
+    run.paths["predictions"] = sorted((run_dir / "predictions").glob("*.parquet"))[-1]
+
+
+def evaluate(run: DemoRun) -> None:
+    """Chamfer AP of the predictions on mini_val."""
+    metrics = run.out / "eval" / "nuscenes-mini_val.json"
+    metrics.parent.mkdir(parents=True, exist_ok=True)
+    run_command(
+        "evaluate_map",
+        evaluate_map.main,
+        ["--gt", str(run.paths["nuscenes_val"]), "--pred", str(run.paths["predictions"])]
+        + ["--json", str(metrics)],
+    )
+    run.paths["metrics"] = metrics
+
+
+def pictures(run: DemoRun) -> None:
+    """GT and predictions side by side (default score threshold), and one AV2 sample."""
+    folder = run.out / "pictures"
+    folder.mkdir(parents=True, exist_ok=True)
+    predicted = folder / f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png"
+    run_command(
+        "mapdata show (a nuScenes mini_val sample: GT and predictions side by side)",
+        show.main,
+        [str(run.paths["nuscenes_val"]), "--index", str(DEMO_PICTURE_INDEX)]
+        + ["--pred", str(run.paths["predictions"]), "--side-by-side", "--out", str(predicted)],
+    )
+    av2 = folder / "av2_val_0.png"
+    run_command(
+        "mapdata show (AV2 sample)",
+        show.main,
+        [str(run.paths["av2_val"]), "--index", "0", "--out", str(av2)],
+    )
+    run.paths["picture_predictions"] = predicted
+    run.paths["picture_av2"] = av2
+
+
+def maptr_round_trip(run: DemoRun) -> None:
+    """What a MapTR-family user does: the info pickle a MapTR config trains from, then the
+    model's results file (here written from the demo's predictions, in MapTR's format) back
+    into predictions and through `evaluate_map`: the same mAP as the direct evaluation."""
+    folder = run.out / "maptr"
+    gt = run.paths["nuscenes_val"]
+    infos = folder / "nuscenes_map_infos_mini_val.pkl"
+    folder.mkdir(parents=True, exist_ok=True)
+    run_command(
+        "export_maptr (the info pickle a MapTR config reads)",
+        export_maptr.main,
+        ["--cache", str(gt), "--root", str(run.paths["nuscenes_root"]), "--out", str(infos)]
+        + ["--no-progress"],
+    )
+    cache = MapCache(gt, columns=["sample_id"])
+    results = folder / "nuscmap_results.json"
+    write_maptr_results(
+        results, read_predictions(run.paths["predictions"]), "nuscenes", cache.config
+    )
+    print(f"\n== a MapTR-format results file of the demo's predictions\n{results}")
+    imported = folder / "predictions_from_maptr.parquet"
+    run_command(
+        "import_maptr_results",
+        import_maptr_results.main,
+        ["--results", str(results), "--gt", str(gt), "--out", str(imported)],
+    )
+    metrics = folder / "eval_from_maptr.json"
+    run_command(
+        "evaluate_map (the imported predictions)",
+        evaluate_map.main,
+        ["--gt", str(gt), "--pred", str(imported), "--json", str(metrics)],
+    )
+    run.paths.update(
+        maptr_infos=infos, maptr_results=results, maptr_predictions=imported, maptr_metrics=metrics
+    )
+
+
+# The demo's stages, in order; a stage reads the paths earlier ones left in `DemoRun.paths`.
+STAGES: tuple[tuple[str, Callable[[DemoRun], None]], ...] = (
+    ("datasets", write_datasets),
+    ("convert", convert),
+    ("train", train),
+    ("evaluate", evaluate),
+    ("pictures", pictures),
+    ("maptr", maptr_round_trip),
+)
 
 
 def run_demo(out: Path, steps: int, workers: int, seed: int, threads: int = 0) -> dict[str, Path]:
     """Run every stage; returns the paths a user looks at next."""
-    nuscenes_root, av2_root = _write_datasets(out, seed)
-    caches = {
-        "nuscenes_train": out / "cache" / "nuscenes-mini_train",
-        "nuscenes_val": out / "cache" / "nuscenes-mini_val",
-        "av2_val": out / "cache" / "av2-val",
-    }
-    common = ["--workers", str(workers), "--overwrite"]
-    for split in ("mini_train", "mini_val"):
-        _step(
-            f"prepare_nuscenes ({split})",
-            prepare_nuscenes.main,
-            [
-                "--root",
-                str(nuscenes_root),
-                "--version",
-                NUSCENES_VERSION,
-                "--split",
-                split,
-                "--out",
-                str(caches[f"nuscenes_{split.removeprefix('mini_')}"]),
-                *common,
-            ],
-        )
-    _step(
-        "prepare_av2 (val, sensor frames)",
-        prepare_av2.main,
-        ["--root", str(av2_root), "--split", "val", "--out", str(caches["av2_val"]), *common],
-    )
-    run_dir = out / "runs" / "mapgr"
-    _step(
-        f"train_mapgr (preset {DEMO_PRESET}: {PRESETS[DEMO_PRESET].description}; "
-        f"demo options {' '.join(DEMO_TRAIN_OPTIONS)})",
-        train_mapgr.main,
-        [
-            "--data",
-            str(caches["nuscenes_train"]),
-            "--val-data",
-            str(caches["nuscenes_val"]),
-            "--out",
-            str(run_dir),
-            "--preset",
-            DEMO_PRESET,
-            "--steps",
-            str(steps),
-            "--seed",
-            str(seed),
-            "--threads",
-            str(threads),
-            "--overwrite",
-            *DEMO_TRAIN_OPTIONS,
-        ],
-    )
-    predictions = sorted((run_dir / "predictions").glob("*.parquet"))[-1]
-    metrics = out / "eval" / "nuscenes-mini_val.json"
-    metrics.parent.mkdir(parents=True, exist_ok=True)
-    _step(
-        "evaluate_map",
-        evaluate_map.main,
-        ["--gt", str(caches["nuscenes_val"]), "--pred", str(predictions), "--json", str(metrics)],
-    )
-    pictures = out / "pictures"
-    pictures.mkdir(parents=True, exist_ok=True)
-    _step(
-        "mapdata show (nuScenes val sample with predictions)",
-        show.main,
-        [
-            str(caches["nuscenes_val"]),
-            "--index",
-            str(DEMO_PICTURE_INDEX),
-            "--pred",
-            str(predictions),
-            "--score-threshold",
-            "0.1",
-            "--out",
-            str(pictures / f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png"),
-        ],
-    )
-    _step(
-        "mapdata show (AV2 sample)",
-        show.main,
-        [str(caches["av2_val"]), "--index", "0", "--out", str(pictures / "av2_val_0.png")],
-    )
-    return {
-        **caches,
-        "run": run_dir,
-        "predictions": predictions,
-        "metrics": metrics,
-        "pictures": pictures,
-    }
+    run = DemoRun(out, steps, workers, seed, threads)
+    for _, stage in STAGES:
+        stage(run)
+    return run.paths
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -185,6 +254,9 @@ def main(argv: list[str] | None = None) -> int:
         "setting (deterministic, and faster on a busy machine) (default: %(default)s)",
     )
     args = parser.parse_args(argv)
+    if args.steps < 1 or args.workers < 1 or args.threads < 0:
+        print("mapdata demo: --steps and --workers must be >= 1, --threads >= 0", file=sys.stderr)
+        return 2
     start = time.perf_counter()
     try:
         paths = run_demo(args.out.resolve(), args.steps, args.workers, args.seed, args.threads)
@@ -192,14 +264,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"demo stopped: a step failed with exit code {stop.code}", file=sys.stderr)
         return int(stop.code or 1)
     result = json.loads(paths["metrics"].read_text())
+    via_maptr = json.loads(paths["maptr_metrics"].read_text())
     print("\n== where everything is")
     for name, path in paths.items():
-        print(f"  {name:16s} {path}")
+        print(f"  {name:20s} {path}")
     print(
         f"demo done in {time.perf_counter() - start:.0f} s: nuScenes mini_val "
         f"mAP_2 {result['mAP_2']:.3f}, mAP_1 {result['mAP_1']:.3f} after {args.steps} steps "
-        f"of the {DEMO_PRESET} preset with {' '.join(DEMO_TRAIN_OPTIONS)} "
-        "(docs/mapgr.md has the paper-size schedule)"
+        f"of the {DEMO_PRESET} preset with {' '.join(DEMO_TRAIN_OPTIONS)}, reading a copy of "
+        f"the GT mask (not cameras); through MapTR's results format: mAP_2 "
+        f"{via_maptr['mAP_2']:.3f} (docs/mapgr.md has the paper-size schedule)"
     )
     return 0
 

@@ -1,5 +1,6 @@
 """`mapdata demo` end to end on its own schedule: every stage runs, leaves its outputs, and the
-model has learned (mAP_2 >= 0.3 on the nuScenes mini_val cache; the demo aims at >= 0.5)."""
+model has learned (mAP_2 >= 0.3 on the nuScenes mini_val cache; the demo aims at >= 0.5), and
+the MapTR round trip gives the same AP as the direct evaluation."""
 
 from __future__ import annotations
 
@@ -29,6 +30,14 @@ def test_demo_runs_every_stage_and_learns(
     assert metrics["mAP_2"] >= 0.3, metrics
     config = json.loads((tmp_path / "runs" / "mapgr" / "metrics.json").read_text())["config"]
     assert not any(config["degrade"].values()), config["degrade"]
+    # The MapTR round trip: the info pickle, a results file in MapTR's format, and the same AP
+    # after importing it as after scoring the predictions directly.
+    maptr = tmp_path / "maptr"
+    assert (maptr / "nuscenes_map_infos_mini_val.pkl").stat().st_size > 0
+    assert json.loads((maptr / "nuscmap_results.json").read_text())["results"]
+    via_maptr = json.loads((maptr / "eval_from_maptr.json").read_text())
+    assert via_maptr["ap"] == metrics["ap"] and via_maptr["mAP_2"] == metrics["mAP_2"]
+    assert "through MapTR's results format" in out and "reading a copy of the GT mask" in out
     pictures = sorted(p.name for p in (tmp_path / "pictures").glob("*.png"))
     assert pictures == ["av2_val_0.png", f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png"]
     assert all((tmp_path / "pictures" / p).stat().st_size > 10_000 for p in pictures)

@@ -39,6 +39,11 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"image pixels per raster pixel (default {DEFAULT_SCALE})",
     )
     parser.add_argument("--no-mask", action="store_true", help="leave out the mask tint")
+    parser.add_argument(
+        "--side-by-side",
+        action="store_true",
+        help="GT and predictions in two panels with metre axes (needs --pred)",
+    )
     return parser
 
 
@@ -51,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= args.scale <= 32:
         print(f"mapdata show: --scale must be in [1, 32], got {args.scale}", file=sys.stderr)
         return 2
+    if args.side_by_side and args.pred is None:
+        print("mapdata show: --side-by-side needs --pred FILE", file=sys.stderr)
+        return 2
     try:
         shown = show_sample(
             args.cache,
@@ -61,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
             score_threshold=args.score_threshold,
             scale=args.scale,
             show_mask=not args.no_mask,
+            side_by_side=args.side_by_side,
         )
     except InputError as error:
         print(f"mapdata show: {error}", file=sys.stderr)

@@ -23,6 +23,8 @@ HEADER_ROWS = 3  # sample id; dataset, split, location, counts; predictions
 MIN_WIDTH = 420  # px, so the header and legend stay readable for narrow ROIs
 MAX_COORD = 1.0e6  # px; coordinates beyond are clamped so OpenCV's fixed point never overflows
 SHIFT_BITS = 4  # OpenCV fixed-point fraction bits (1/16 px)
+AXIS_LEFT = 30  # px left of the map for the x (forward) tick labels, when axes are drawn
+AXIS_BOTTOM = 28  # px below the map for the y (left) tick labels and the axis names
 
 
 @dataclass(frozen=True)
@@ -92,20 +94,21 @@ def image_width(config: GTConfig, scale: int) -> int:
     return max(config.raster_shape[2] * scale + 2 * MARGIN, MIN_WIDTH)
 
 
-def make_layout(config: GTConfig, scale: int, legend_rows: int) -> Layout:
+def make_layout(config: GTConfig, scale: int, legend_rows: int, *, axes: bool = False) -> Layout:
     """The layout of a picture of `config`'s ROI at `scale` px per raster pixel, with
     `legend_rows` rows of legend below the map (the legend's flow at `image_width` says how
-    many)."""
+    many); `axes` leaves room for metre tick labels left of and below the map."""
     _, height, width = config.raster_shape
     map_width, map_height = width * scale, height * scale
-    total_width = image_width(config, scale)
+    axis_left, axis_bottom = (AXIS_LEFT, AXIS_BOTTOM) if axes else (0, 0)
+    total_width = image_width(config, scale) + axis_left
     map_top = MARGIN + HEADER_ROWS * ROW_HEIGHT + MARGIN // 2
-    legend_top = map_top + map_height + MARGIN
+    legend_top = map_top + map_height + MARGIN + axis_bottom
     return Layout(
         roi=config.roi,
         resolution=float(config.resolution),
         scale=scale,
-        map_left=(total_width - map_width) // 2,
+        map_left=axis_left + (total_width - axis_left - map_width) // 2,
         map_top=map_top,
         map_width=map_width,
         map_height=map_height,

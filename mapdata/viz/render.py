@@ -17,6 +17,7 @@ from mapdata.geometry import line_parts, roi_box
 from mapdata.types import ALL_CLASS_NAMES, GTConfig, MapClass, MapSample
 from mapdata.viz import draw
 from mapdata.viz.layout import (
+    FONT,
     MARGIN,
     ROW_HEIGHT,
     Layout,
@@ -48,6 +49,8 @@ GRID_STEP_M = 10.0
 HEADER_FONT = 0.45
 PNG_COMPRESSION = 6  # zlib level: half the size of OpenCV's default for +10 ms
 SCORE_FONT = 0.35
+AXIS_FONT = 0.35
+LABEL_PAD = 2  # px kept free around every score label
 
 
 def render_sample(
@@ -59,6 +62,8 @@ def render_sample(
     score_threshold: float = DEFAULT_SCORE_THRESHOLD,
     show_mask: bool = True,
     show_points: bool = True,
+    show_gt: bool = True,
+    axes: bool = False,
 ) -> np.ndarray:
     """RGB uint8 [height, width, 3] picture of `sample` (made with `config`).
 
@@ -66,27 +71,35 @@ def render_sample(
     circle (a closed ring has only the start: it ends where it starts); the fixed-number points
     as dots; the BEV mask as a translucent tint per class; the ROI frame, a 10 m grid, the ego
     at the frame origin; predictions with score ≥ `score_threshold` dashed in a darker shade,
-    labelled with their score. Header: sample id, metadata, counts per class of `config`;
-    legend below the map (the config's classes, plus any other class a shown prediction has).
+    labelled with their score where the label has room (labels never overlap: higher scores are
+    placed first, a label with no free place is left out). Header: sample id, metadata, counts
+    per class of `config`; legend below the map (the config's classes, plus any other class a
+    shown prediction has). `show_gt=False` leaves out the GT lines (the predictions' panel of a
+    side-by-side picture); `axes` adds metre tick labels (x forward on the left, y left below).
     """
     _check_sample(sample, config)
     shown = _shown_predictions(predictions, score_threshold, sample.sample_id)
     classes = _legend_classes(config, shown)
-    layout = make_layout(config, scale, len(flow(image_width(config, scale), classes)))
+    layout = make_layout(config, scale, len(flow(image_width(config, scale), classes)), axes=axes)
     image = np.full((layout.height, layout.width, 3), BACKGROUND, dtype=np.uint8)
     _draw_grid(image, layout)
     mask = sample.mask if show_mask else None
     if mask is not None:
         _tint_mask(image, layout, mask)
     _draw_frame(image, layout)
+    if axes:
+        _draw_axes(image, layout)
     _draw_ego(image, layout)
-    _draw_instances(image, layout, sample, show_points)
+    if show_gt:
+        _draw_instances(image, layout, sample, show_points)
     if shown is not None:
         _draw_predictions(image, layout, shown)
     _draw_header(
         image,
         layout,
-        _header_lines(sample, config, mask is not None, predictions, shown, score_threshold),
+        _header_lines(
+            sample, config, mask is not None, predictions, shown, score_threshold, show_gt
+        ),
     )
     draw_legend(image, layout, classes)
     return image
@@ -238,8 +251,43 @@ def _draw_instances(
         draw.disc(image, pixels[0], radius, colour, INK)
 
 
+def _draw_axes(image: np.ndarray, layout: Layout) -> None:
+    """Tick marks and metre labels at the grid lines: x (forward) left of the map, y (left)
+    below it, and the axis names."""
+    x_min, y_min, x_max, y_max = layout.roi
+    left = layout.map_left - 1
+    bottom = layout.map_top + layout.map_height
+    for x in _grid_values(x_min, x_max):
+        v = layout.map_top + round((x_max - x) * layout.px_per_metre)
+        image[v, left - 4 : left] = INK
+        label = f"{x:g}"
+        draw.text(image, label, (left - 6 - text_size(label)[0], v + 4), INK, AXIS_FONT)
+    for y in _grid_values(y_min, y_max):
+        u = layout.map_left + round((y_max - y) * layout.px_per_metre)
+        image[bottom : bottom + 4, u] = INK
+        label = f"{y:g}"
+        draw.text(image, label, (u - text_size(label)[0] // 2, bottom + 15), INK, AXIS_FONT)
+    names = "metres: x forward (left axis), y left (bottom axis)"
+    middle = layout.map_left + layout.map_width // 2
+    draw.text(image, names, (middle - text_size(names)[0] // 2, bottom + 27), INK, AXIS_FONT)
+
+
+def _grid_values(low: float, high: float) -> list[float]:
+    """The multiples of GRID_STEP_M in [low, high]."""
+    first, last = np.ceil(low / GRID_STEP_M), np.floor(high / GRID_STEP_M)
+    return [float(k * GRID_STEP_M) for k in np.arange(first, last + 1)]
+
+
+def text_size(message: str, font_scale: float = AXIS_FONT) -> tuple[int, int]:
+    """(width, height above the baseline) of `message` in px."""
+    (width, height), _ = cv2.getTextSize(message, FONT, font_scale, 1)
+    return int(width), int(height)
+
+
 def _draw_predictions(image: np.ndarray, layout: Layout, shown: Predictions) -> None:
+    """Dashed lines with a start disc, lowest score first; then the score labels."""
     thickness = max(1, line_thickness(layout.scale) - 1)
+    labels: list[tuple[float, np.ndarray, tuple[int, int, int]]] = []
     for class_id, score, line in zip(*shown, strict=True):
         colour = PRED_COLOURS[MapClass(int(class_id))]
         parts = [
@@ -250,11 +298,68 @@ def _draw_predictions(image: np.ndarray, layout: Layout, shown: Predictions) -> 
             draw.dashed_polyline(
                 image, pixels, colour, thickness, 3.0 * layout.scale, 2.0 * layout.scale
             )
-        if parts:  # start marker and score at the first visible vertex
-            start = parts[0][0]
-            draw.disc(image, start, max(2.0, 0.5 * layout.scale), colour, colour)
-            label_at = (round(start[0]) + 5, round(start[1]) - 5)
-            draw.text(image, f"{float(score):.2f}", label_at, colour, SCORE_FONT)
+        if parts:  # start marker at the first visible vertex
+            draw.disc(image, parts[0][0], max(2.0, 0.5 * layout.scale), colour, colour)
+            labels.append((float(score), parts[0], colour))
+    _draw_score_labels(image, layout, labels)
+
+
+def _draw_score_labels(
+    image: np.ndarray, layout: Layout, labels: list[tuple[float, np.ndarray, tuple[int, int, int]]]
+) -> None:
+    """Each placed score on a background box, in its prediction's colour."""
+    placed = place_score_labels(layout, [(score, pixels) for score, pixels, _ in labels])
+    for (message, origin, box), (_, _, colour) in zip(placed, labels, strict=True):
+        if box is None:
+            continue
+        image[box[1] : box[3] + 1, box[0] : box[2] + 1] = BACKGROUND
+        draw.text(image, message, origin, colour, SCORE_FONT)
+
+
+Box = tuple[int, int, int, int]  # left, top, right, bottom image px, inclusive
+
+
+def place_score_labels(
+    layout: Layout, labels: list[tuple[float, np.ndarray]]
+) -> list[tuple[str, tuple[int, int], Box | None]]:
+    """Where each (score, line pixels) label goes: beside its line (at the start, then a quarter,
+    half, three quarters along it), highest score first, at the first place inside the map area
+    that overlaps no label already placed. A label with no such place gets box None and is left
+    out, so no two labels ever overlap. Returned in the input order: (text, origin, box)."""
+    placed: list[Box] = []
+    result: list[tuple[str, tuple[int, int], Box | None]] = [("", (0, 0), None)] * len(labels)
+    rows, cols = layout.map_slice
+    order = sorted(range(len(labels)), key=lambda i: -labels[i][0])
+    for index in order:
+        score, pixels = labels[index]
+        message = f"{score:.2f}"
+        width, height = text_size(message, SCORE_FONT)
+        result[index] = (message, (0, 0), None)
+        lengths = draw.arc_lengths(pixels)
+        anchors, _ = draw.points_along(pixels, lengths[-1] * np.array([0.0, 0.25, 0.5, 0.75]))
+        offsets = ((5, -5), (5, height + 5), (-width - 5, -5), (-width - 5, height + 5))
+        candidates = [
+            (u + du, v + dv) for u, v in np.rint(anchors).astype(int).tolist() for du, dv in offsets
+        ]
+        for u, v in candidates:
+            box = (u - 1, v - height - 1, u + width + 1, v + 3)
+            inside = cols.start <= box[0] and box[2] < cols.stop
+            inside = inside and rows.start <= box[1] and box[3] < rows.stop
+            if inside and not any(_overlap(box, other) for other in placed):
+                placed.append(box)
+                result[index] = (message, (u, v), box)
+                break
+    return result
+
+
+def _overlap(a: Box, b: Box) -> bool:
+    """Whether two (left, top, right, bottom) boxes, each grown by LABEL_PAD, overlap."""
+    return not (
+        a[2] + LABEL_PAD < b[0] - LABEL_PAD
+        or b[2] + LABEL_PAD < a[0] - LABEL_PAD
+        or a[3] + LABEL_PAD < b[1] - LABEL_PAD
+        or b[3] + LABEL_PAD < a[1] - LABEL_PAD
+    )
 
 
 def visible_parts(polyline: np.ndarray, roi: tuple[float, float, float, float]) -> list[np.ndarray]:
@@ -275,6 +380,7 @@ def _header_lines(
     predictions: Predictions | None,
     shown: Predictions | None,
     threshold: float,
+    show_gt: bool = True,
 ) -> list[str]:
     counts = np.bincount(
         np.asarray(sample.instance_class, dtype=np.int64), minlength=len(ALL_CLASS_NAMES)
@@ -283,7 +389,9 @@ def _header_lines(
         f"{counts[ALL_CLASS_NAMES.index(name)]} {name}" for name in config.classes
     )
     summary = f"{sample.num_instances} instances ({per_class})"
-    if not mask_drawn:
+    if not show_gt:
+        summary = "predictions only"
+    elif not mask_drawn:
         summary += " | mask not drawn"
     if predictions is None or shown is None:
         summary += " | no predictions"

@@ -17,6 +17,7 @@ from mapdata.viz.render import (
     render_sample,
     save_png,
 )
+from mapdata.viz.side_by_side import render_side_by_side
 
 
 def load_sample(
@@ -72,20 +73,34 @@ def show_sample(
     score_threshold: float = DEFAULT_SCORE_THRESHOLD,
     scale: int = DEFAULT_SCALE,
     show_mask: bool = True,
+    side_by_side: bool = False,
 ) -> Shown:
     """Load one sample (and its predictions), render it, write the PNG (default
-    `<sanitized sample id>.png` in the current directory): `mapdata show` as a function."""
+    `<sanitized sample id>.png` in the current directory): `mapdata show` as a function.
+    `side_by_side` draws the GT and the predictions in two panels with metre axes."""
+    if side_by_side and predictions_path is None:
+        raise ValueError("a side-by-side picture needs a predictions file")
     sample, config = load_sample(cache_dir, sample_id=sample_id, index=index)
     predictions = None
     if predictions_path is not None:
         predictions = load_predictions(predictions_path, sample.sample_id)
-    image = render_sample(
-        sample,
-        config,
-        predictions=predictions,
-        scale=scale,
-        score_threshold=score_threshold,
-        show_mask=show_mask,
-    )
+    if side_by_side:
+        image = render_side_by_side(
+            sample,
+            config,
+            predictions,
+            scale=scale,
+            score_threshold=score_threshold,
+            show_mask=show_mask,
+        )
+    else:
+        image = render_sample(
+            sample,
+            config,
+            predictions=predictions,
+            scale=scale,
+            score_threshold=score_threshold,
+            show_mask=show_mask,
+        )
     path = save_png(image, Path(png_name(sample.sample_id)) if out is None else Path(out))
     return Shown(path, sample.sample_id, predictions_path is not None and predictions is None)
