@@ -41,3 +41,11 @@ def test_demo_runs_every_stage_and_learns(
     pictures = sorted(p.name for p in (tmp_path / "pictures").glob("*.png"))
     assert pictures == ["av2_val_0.png", f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png"]
     assert all((tmp_path / "pictures" / p).stat().st_size > 10_000 for p in pictures)
+
+
+def test_demo_refuses_bad_numbers_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["--out", str(tmp_path / "demo"), "--steps", "0"]) == 2
+    assert "--steps and --workers must be >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "demo").exists()
