@@ -6,8 +6,8 @@
                  [--protocol maptr|streammapnet] [--raster-iou [--raster-min-score S]]
                  [--by-leakage [--leak-distance M]]
 
-Prints a table (AP per class per threshold, mAP_1, mAP_2) and writes the JSON of DESIGN.md.
-`--protocol` picks the scoring (mapdata/eval/protocols/*.json; default maptr, GT_SPEC's):
+Prints a table (AP per class per threshold, mAP_1, mAP_2) and writes the JSON of docs/design.md.
+`--protocol` picks the scoring (mapdata/eval/protocols/*.json; default maptr, docs/gt_rules.md's):
 streammapnet resamples to 200 points and takes one mAP over thresholds set by the cache's ROI
 (a ROI it has none for exits 2). `--raster-iou` adds the per-class IoU of the rasterized
 predictions against the cache's masks; `--by-leakage` adds the APs of leaking and

@@ -6,7 +6,7 @@ does not depend on the number of workers, so results are identical for any `work
 Distances are 2D (x, y) by default, or 3D (x, y, z: the baseline's AV2 3D protocol, lines
 resampled by their 2D arc length with z interpolated) with `dims=3`. The `scoring` (a protocol
 applied to the cache's ROI, `mapdata.eval.protocol`) sets the points per resampled line and the
-named mean APs; the default is MapTR's (GT_SPEC).
+named mean APs; the default is MapTR's (docs/gt_rules.md).
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ def evaluate(
     scoring: Scoring = MAPTR_SCORING,
 ) -> EvalResult:
     """AP per class and threshold and the scoring's mean APs (default MapTR's mAP_1 and mAP_2,
-    GT_SPEC "Evaluation"; `scoring` may be another protocol's, `Protocol.scoring(roi)`).
+    docs/gt_rules.md, "Evaluation"; `scoring` may be another protocol's, `Protocol.scoring(roi)`).
 
     `classes` names the scored classes (a GT cache's `config.classes`, or a subset): AP for
     each, mAPs over them. GT of other classes is not scored; a prediction of another class is

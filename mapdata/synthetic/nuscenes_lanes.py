@@ -1,6 +1,6 @@
 """Lane arcline paths, lane connectors and connectivity of a synthetic road network (opt-in).
 
-What the centerline rule reads from a nuScenes map (GT_SPEC "nuScenes rules" 4), in the devkit's
+What the centerline rule reads from a nuScenes map (docs/gt_rules.md, "nuScenes rules" 4), in the
 own format: `arcline_path_3` (per lane or connector, a list of arcline paths: start pose,
 shape, radius, three segment lengths) and `connectivity` (per record, incoming and outgoing
 tokens). Each lane's path runs along its centreline as one circular arc (or straight piece) per
@@ -134,8 +134,8 @@ def add_back_step(arclines: dict[str, list[dict[str, Any]]], lane_tokens: list[s
     Two consecutive arcline paths of a lane meet on a half millimetre (the first ends 0.1 mm
     past it, the next starts 0.1 mm before it), both straight along one map axis: the
     discretized lane, rounded to 1 mm, steps back 1 mm there and goes on along the same line,
-    so GEOS's line ∩ polygon splits it (GT_SPEC nuScenes rule 4). The pair chosen is the one
-    closest to axis-aligned (the lane moves by a few millimetres).
+    so GEOS's line ∩ polygon splits it (docs/gt_rules.md, nuScenes rule 4). The pair chosen is
+    the one closest to axis-aligned (the lane moves by a few millimetres).
     """
     candidates = [
         (abs(math.remainder(arclines[token][k]["start_pose"][2], math.pi / 2)), token, k)

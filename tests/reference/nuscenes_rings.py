@@ -1,6 +1,6 @@
-"""Literal reference of GT_SPEC nuScenes rules 2 and 3 as the baseline's chain runs them.
+"""Literal reference of docs/gt_rules.md, nuScenes rules 2 and 3 as the baseline's chain runs them.
 
-Written from ../shared/docs/GT_SPEC.md (rule 2's chain of operations): per sample, the patch
+Written from docs/gt_rules.md (rule 2's chain of operations): per sample, the patch
 built as the devkit's `get_patch_coord` builds it (centre and angle from lidar2global through
 pyquaternion and `quaternion_yaw`, in degrees); per record, in file order, `is_valid`, polygon
 ∩ patch, `affinity.rotate` by −angle about the patch centre, `affinity.affine_transform`

@@ -3,11 +3,10 @@
 Each map's divider lines and ped-crossing, road-segment and lane polygons are extracted once
 (in map-file record order) and validated once, dividers into one shapely STRtree, polygons into
 another. Per scene only what truly intersects each sample's patch is taken, in record order:
-dividers are moved and clipped in the GT frame; crossings and boundaries go through the
-baseline's chain in its patch frame (`rings`), so their vertex sequences are the baseline's
-(GT_SPEC "nuScenes rules"). All of it with vectorized shapely 2 calls over the scene's samples.
-The optional centerline class has its own per-map index (`centerline_index`), built only when
-asked for.
+dividers are moved and clipped in the GT frame; crossings and boundaries go through the baseline's
+chain in its patch frame (`rings`), so their vertex sequences are the baseline's (docs/gt_rules.md,
+"nuScenes rules"). All of it with vectorized shapely 2 calls over the scene's samples. The optional
+centerline class has its own per-map index (`centerline_index`), built only when asked for.
 """
 
 from __future__ import annotations
