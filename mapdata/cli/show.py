@@ -51,13 +51,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--cameras",
         action="store_true",
         help="also draw the GT (and predictions) into every camera image, beside the top-down "
-        "view (default output ./<sample-id>_cameras.png)",
+        "view, to ./<sample-id>_cameras.png unless --out (default: off)",
     )
     parser.add_argument(
         "--root",
         type=Path,
         metavar="DIR",
         help="dataset root of the images (default: the one the cache recorded), with --cameras",
+    )
+    parser.add_argument(
+        "--side-by-side",
+        action="store_true",
+        help="GT and predictions in two panels with metre axes (needs --pred) (default: off)",
     )
     return parser
 
@@ -71,8 +76,16 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= args.scale <= 32:
         print(f"mapdata show: --scale must be in [1, 32], got {args.scale}", file=sys.stderr)
         return 2
+    if args.side_by_side and args.pred is None:
+        print("mapdata show: --side-by-side needs --pred FILE", file=sys.stderr)
+        return 2
     if args.root is not None and not args.cameras:
         print("mapdata show: --root needs --cameras", file=sys.stderr)
+        return 2
+    if args.cameras and args.side_by_side:
+        print(
+            "mapdata show: --cameras and --side-by-side are two pictures: give one", file=sys.stderr
+        )
         return 2
     if args.cameras:
         return _show_cameras(args)
@@ -86,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
             score_threshold=args.score_threshold,
             scale=args.scale,
             show_mask=not args.no_mask,
+            side_by_side=args.side_by_side,
         )
     except InputError as error:
         print(f"mapdata show: {error}", file=sys.stderr)

@@ -1,4 +1,4 @@
-"""Chamfer-distance AP evaluation of vectorized map predictions (GT_SPEC, "Evaluation")."""
+"""Chamfer-distance AP evaluation of vectorized map predictions (docs/gt_rules.md, "Evaluation")."""
 
 from __future__ import annotations
 

@@ -216,8 +216,8 @@ def write_nuscenes(
     connectors with connectivity (the centerline class's input), drawn from a separate token
     stream: every other record, and so the three-class GT, stays the same.
     `zero_area_rings` adds, beside every road, two road segments whose union encloses a hole of
-    about 5e-7 m² (`nuscenes_roads.zero_area_gap_pairs`): a zero-area boundary ring (GT_SPEC
-    nuScenes rule 3 keeps it). Records after them get other tokens.
+    about 5e-7 m² (`nuscenes_roads.zero_area_gap_pairs`): a zero-area boundary ring
+    (docs/gt_rules.md, nuScenes rule 3, keeps it). Records after them get other tokens.
     `lidar_sweeps` adds the 20 Hz LIDAR_TOP sweeps between key frames (nuscenes_sweeps.py) and
     `can_bus` the CAN bus expansion's pose messages (nuscenes_can_bus.py); both from their own
     random streams, so the key frames, and the GT, are the same either way.

@@ -1,4 +1,5 @@
-"""Ped-crossing and boundary lines (GT_SPEC nuScenes rules 2 and 3) through the baseline's chain.
+"""Ped-crossing and boundary lines through the baseline's chain (docs/gt_rules.md, nuScenes
+rules 2 and 3).
 
 The vertex sequence of a ring (count, order, first vertex) is part of the GT, and GEOS's output
 sequence depends on the exact operations and the frame they run in. So the rings are built by
