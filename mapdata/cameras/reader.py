@@ -179,13 +179,12 @@ class CameraReader:
     # -- images ----------------------------------------------------------------------------
 
     def read(self, sample: MapSample, out: np.ndarray | None = None) -> CameraInputs:
-        """The sample's cameras with their images (decoded into `out` [N, 3, H, W] if given)."""
+        """The sample's cameras with their images, decoded into `out` (a zero-filled
+        [N, 3, H, W] uint8 array; allocated when None): the padding stays black."""
         inputs = self.geometry(sample)
         width, height = _scaled(self.pad, self.scale)  # type: ignore[arg-type]
         if out is None:
             out = np.zeros((len(inputs.names), 3, height, width), dtype=np.uint8)
-        else:
-            out[...] = 0
         records = self.records(sample)
         for k, (record, path) in enumerate(zip(records, inputs.paths, strict=True)):
             size = (record.width, record.height)
@@ -209,23 +208,25 @@ class CameraReader:
         )
 
     def read_batch(self, samples: list[MapSample]) -> CameraBatch:
-        """Every sample's cameras, decoded straight into one [B, N, 3, H, W] array."""
+        """Every sample's cameras, decoded straight into one [B, N, 3, H, W] array; the
+        samples must have the same cameras (InputError naming the one that differs)."""
         if not samples:
             raise ValueError("read_batch needs at least one sample")
-        first = self.geometry(samples[0])
-        width, height = _scaled(self.pad, self.scale)  # type: ignore[arg-type]
-        images = np.zeros((len(samples), len(first.names), 3, height, width), dtype=np.uint8)
-        read = [self.read(sample, images[b]) for b, sample in enumerate(samples)]
-        for inputs, sample in zip(read, samples, strict=True):
-            if inputs.names != first.names:
+        names = [tuple(r.name for r in self.records(sample)) for sample in samples]
+        for sample, sample_names in zip(samples, names, strict=True):
+            if sample_names != names[0]:
                 raise InputError(
                     self.where,
                     sample.sample_id,
-                    f"cameras {list(inputs.names)} differ from {list(first.names)} of "
+                    f"cameras {list(sample_names)} differ from {list(names[0])} of "
                     f"{samples[0].sample_id} in the same batch",
                 )
+        self.canvas(self.records(samples[0]), samples[0].sample_id)
+        width, height = _scaled(self.pad, self.scale)  # type: ignore[arg-type]
+        images = np.zeros((len(samples), len(names[0]), 3, height, width), dtype=np.uint8)
+        read = [self.read(sample, images[b]) for b, sample in enumerate(samples)]
         return CameraBatch(
-            names=first.names,
+            names=names[0],
             images=images,
             cam_intrinsics=np.stack([r.cam_intrinsics for r in read]),
             cam2ego=np.stack([r.cam2ego for r in read]),
