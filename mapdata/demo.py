@@ -175,7 +175,8 @@ def evaluate(run: DemoRun) -> None:
 
 
 def pictures(run: DemoRun) -> None:
-    """GT and predictions side by side (default score threshold), and one AV2 sample."""
+    """GT and predictions side by side (default score threshold), the same drawn into the
+    sample's cameras, and one AV2 sample."""
     folder = run.out / "pictures"
     folder.mkdir(parents=True, exist_ok=True)
     predicted = folder / f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png"
@@ -185,6 +186,13 @@ def pictures(run: DemoRun) -> None:
         [str(run.paths["nuscenes_val"]), "--index", str(DEMO_PICTURE_INDEX)]
         + ["--pred", str(run.paths["predictions"]), "--side-by-side", "--out", str(predicted)],
     )
+    cameras = folder / f"nuscenes_val_{DEMO_PICTURE_INDEX}_cameras.png"
+    run_command(
+        "mapdata show --cameras (the same sample drawn into its six camera images)",
+        show.main,
+        [str(run.paths["nuscenes_val"]), "--index", str(DEMO_PICTURE_INDEX)]
+        + ["--pred", str(run.paths["predictions"]), "--cameras", "--out", str(cameras)],
+    )
     av2 = folder / "av2_val_0.png"
     run_command(
         "mapdata show (AV2 sample)",
@@ -192,6 +200,7 @@ def pictures(run: DemoRun) -> None:
         [str(run.paths["av2_val"]), "--index", "0", "--out", str(av2)],
     )
     run.paths["picture_predictions"] = predicted
+    run.paths["picture_cameras"] = cameras
     run.paths["picture_av2"] = av2
 
 

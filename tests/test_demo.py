@@ -39,7 +39,11 @@ def test_demo_runs_every_stage_and_learns(
     assert via_maptr["ap"] == metrics["ap"] and via_maptr["mAP_2"] == metrics["mAP_2"]
     assert "through MapTR's results format" in out and "reading a copy of the GT mask" in out
     pictures = sorted(p.name for p in (tmp_path / "pictures").glob("*.png"))
-    assert pictures == ["av2_val_0.png", f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png"]
+    assert pictures == [
+        "av2_val_0.png",
+        f"nuscenes_val_{DEMO_PICTURE_INDEX}_cameras.png",
+        f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png",
+    ]
     assert all((tmp_path / "pictures" / p).stat().st_size > 10_000 for p in pictures)
 
 

@@ -67,7 +67,13 @@ def main(dataset: str, argv: list[str] | None = None, started: float | None = No
         return fail(f"bad input: {error}")
     try:
         summary = convert_to_cache(
-            args, config, converter, listing.tasks, desc=f"{prog} {args.split}", started=started
+            args,
+            config,
+            converter,
+            listing.tasks,
+            desc=f"{prog} {args.split}",
+            started=started,
+            dataset_root=listing.dataset_root,
         )
     except InputError as error:  # a cache of another config, say
         return fail(f"bad input: {error}")
