@@ -27,7 +27,13 @@ from mapdata.cache.format2 import (
     camera_values,
     format2_arrays,
 )
-from mapdata.cache.format3 import FORMAT_3_FIELDS, check_format3, format3_arrays, format3_values
+from mapdata.cache.format3 import (
+    FORMAT_3_FIELDS,
+    check_format3,
+    format3_arrays,
+    format3_values,
+    track_id_values,
+)
 from mapdata.errors import InputError
 from mapdata.types import CameraRecord, GTConfig, MapSample
 
@@ -321,6 +327,7 @@ def table_to_samples(table: pa.Table, config: GTConfig, *, with_mask: bool) -> l
         for name in SAMPLE_STRING_COLUMNS
     )
     nearest_train = format3_values(table, n)
+    track_ids = track_id_values(table, n)
 
     instance_offsets: np.ndarray | None = None
     classes = closed = points = None
@@ -364,6 +371,7 @@ def table_to_samples(table: pa.Table, config: GTConfig, *, with_mask: bool) -> l
             prev_sample_id=prevs[i],
             next_sample_id=nexts[i],
             nearest_train_m=nearest_train[i],
+            instance_track_id=track_ids[i],
         )
         if instance_offsets is not None:
             lo, hi = instance_offsets[i], instance_offsets[i + 1]

@@ -33,6 +33,7 @@ from mapdata.converters.av2.log_map import load_log_map
 from mapdata.converters.av2.logs import FAILED_LOGS, list_logs
 from mapdata.converters.av2.tracks import find_logs, log_tracks, official_splits
 from mapdata.converters.base import DatasetConverter, TaskListing
+from mapdata.converters.track_ids import se3_world_lines, with_track_ids
 from mapdata.errors import InputError
 from mapdata.sample import make_sample
 from mapdata.splits.assign import SplitAssignment, assign_splits, training_split_of
@@ -195,7 +196,8 @@ class Av2Converter(DatasetConverter):
     def convert_task(self, task: Av2LogTask, skip_ids: frozenset[str]) -> list[MapSample | Discard]:
         """Every frame of one log as a MapSample (or a Discard), sorted by timestamp.
 
-        Frames whose sample id is in `skip_ids` (already cached) are not built again.
+        Frames whose sample id is in `skip_ids` (already cached) are not returned; they are
+        built again when some frame of the log is not cached, for the track ids.
         """
         log_dir = Path(task.log_dir)
         log_map = load_log_map(log_dir)
@@ -215,7 +217,8 @@ class Av2Converter(DatasetConverter):
             sample_id: (ids[i - 1] if i else "", ids[i + 1] if i + 1 < len(ids) else "")
             for i, sample_id in enumerate(ids)
         }
-        todo = [spec for spec in specs if f"{log_dir.name}/{spec.timestamp_ns}" not in skip_ids]
+        # Track ids need the whole log, so a partly cached log is built whole.
+        todo = specs if any(sample_id not in skip_ids for sample_id in ids) else []
         city_from_ego = np.array([spec.city_from_ego for spec in todo]).reshape(-1, 4, 4)
         frame_ids = [f"{log_dir.name}/{spec.timestamp_ns}" for spec in todo]
         # All frames in one batch.
@@ -241,5 +244,6 @@ class Av2Converter(DatasetConverter):
             )
             results.append((spec.timestamp_ns, sample))
         results.sort(key=lambda item: item[0])
-        ordered = [result for _, result in results]
+        built = with_track_ids([result for _, result in results], se3_world_lines)
+        ordered = [r for r in built if not (isinstance(r, MapSample) and r.sample_id in skip_ids)]
         return ordered if self._training is None else self._training.annotate(ordered)

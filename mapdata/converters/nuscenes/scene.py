@@ -18,6 +18,7 @@ from nuscenes.nuscenes import NuScenes
 
 from mapdata.converters.nuscenes.maps import load_map_index
 from mapdata.converters.nuscenes.tables import CAMERAS, pose_matrix
+from mapdata.converters.track_ids import planar_world_lines, with_track_ids
 from mapdata.errors import InputError
 from mapdata.geometry import Frame
 from mapdata.sample import make_sample
@@ -160,7 +161,8 @@ def convert_scene(
     config: GTConfig,
     skip_ids: frozenset[str],
 ) -> list[MapSample | Discard]:
-    """Samples of one scene sorted by timestamp, except ids in `skip_ids` (already cached).
+    """Samples of one scene sorted by timestamp, except ids in `skip_ids` (already cached),
+    with their track ids (`mapdata.converters.track_ids`).
 
     The map is loaded (once per process) only if some sample is left to convert.
     """
@@ -168,13 +170,14 @@ def convert_scene(
         scene = nusc.get("scene", scene_id)
         location = nusc.get("log", scene["log_token"])["location"]
         tokens = sorted(
-            (t for t in _sample_tokens(nusc, scene) if t not in skip_ids),
-            key=lambda t: (nusc.get("sample", t)["timestamp"], t),
+            _sample_tokens(nusc, scene), key=lambda t: (nusc.get("sample", t)["timestamp"], t)
         )
-        if not tokens:
+        if all(t in skip_ids for t in tokens):
             return []
         reader = SceneReader(nusc, root, version, split, scene_id, location, config.has_centerline)
-        return reader.convert(tokens, config)
+        # Track ids need the whole scene, so a partly cached scene is converted whole.
+        results = with_track_ids(reader.convert(tokens, config), planar_world_lines(config.origin))
+        return [r for r in results if r.sample_id not in skip_ids]
     except KeyError as error:
         raise InputError(
             Path(root) / version, scene_id, f"a record refers to a missing token {error}"

@@ -1,0 +1,151 @@
+"""Track ids of one scene's instances (docs/tracks.md, "The rule"), for every converter.
+
+The map is static: two instances that come from the same map element lie on the same
+world-frame line wherever both are visible. So each instance's polyline is moved back into the
+world frame and compared, class by class, with the last world-frame line seen under each id of
+the scene so far; the length of the new line lying within `TOLERANCE_M` of an old one is their
+overlap. Frames are taken in time order; in each frame, pairs whose overlap reaches the
+threshold are matched one to one, largest overlap first (overlaps quantized to `QUANTUM_M`, so
+float noise cannot reorder them; ties go to the older id, then to the earlier instance), and an
+unmatched instance opens the next id of the scene (0, 1, 2, ... in first-appearance order).
+Nothing depends on anything but the scene's own frames, so ids do not depend on workers,
+executor, shard order or resumes (converters always pass the whole scene).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+
+import numpy as np
+import shapely
+
+from mapdata.geometry import Frame
+from mapdata.types import MapSample
+
+TOLERANCE_M = 0.05  # a point of a new line within this of an old line lies on it
+MIN_OVERLAP_M = 1.0  # overlap that always matches ...
+MIN_OVERLAP_SHARE = 0.5  # ... or this share of the shorter line's length, if less
+QUANTUM_M = 0.01  # overlaps are compared in whole centimetres
+
+WorldLines = Callable[[MapSample], list[np.ndarray]]
+
+
+def planar_world_lines(origin: str) -> WorldLines:
+    """World xy of a sample's polylines for GT built in a planar frame (`Frame.from_pose`:
+    nuScenes, whose GT is 2D in the ego or lidar frame)."""
+
+    def lines(sample: MapSample) -> list[np.ndarray]:
+        frame = Frame.from_pose(sample.ego2global, origin, sample.lidar2ego)
+        cos, sin = np.cos(frame.heading), np.sin(frame.heading)
+        cx, cy = frame.center_xy
+        result = []
+        for line in sample.instance_polyline:
+            x, y = line[:, 0].astype(np.float64), line[:, 1].astype(np.float64)
+            result.append(np.stack([x * cos - y * sin + cx, x * sin + y * cos + cy], axis=1))
+        return result
+
+    return lines
+
+
+def se3_world_lines(sample: MapSample) -> list[np.ndarray]:
+    """World xy of a sample's polylines for GT moved with the full SE(3) ego pose (AV2)."""
+    pose = np.asarray(sample.ego2global, np.float64)
+    result = []
+    for line in sample.instance_polyline:
+        p = line.astype(np.float64)
+        x = p[:, 0] * pose[0, 0] + p[:, 1] * pose[0, 1] + p[:, 2] * pose[0, 2] + pose[0, 3]
+        y = p[:, 0] * pose[1, 0] + p[:, 1] * pose[1, 1] + p[:, 2] * pose[1, 2] + pose[1, 3]
+        result.append(np.stack([x, y], axis=1))
+    return result
+
+
+class _Tracks:
+    """The ids opened so far in a scene: class, last world line, its buffer and length."""
+
+    def __init__(self) -> None:
+        self.classes: list[int] = []
+        self.buffers: list[shapely.Geometry] = []
+        self.bounds = np.zeros((0, 4))
+        self.lengths: list[float] = []
+
+    def __len__(self) -> int:
+        return len(self.classes)
+
+    def update(self, track: int, class_id: int, line: shapely.LineString, buffer: object) -> None:
+        bounds = np.asarray(shapely.bounds(buffer))[None]
+        if track == len(self.classes):
+            self.classes.append(class_id)
+            self.buffers.append(buffer)
+            self.lengths.append(float(shapely.length(line)))
+            self.bounds = np.concatenate([self.bounds, bounds])
+        else:
+            self.buffers[track] = buffer
+            self.lengths[track] = float(shapely.length(line))
+            self.bounds[track] = bounds[0]
+
+
+def _candidate_pairs(
+    tracks: _Tracks, classes: np.ndarray, bounds: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(instance, track) pairs of one class whose boxes meet."""
+    if len(tracks) == 0 or len(classes) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    same = classes[:, None] == np.asarray(tracks.classes)[None, :]
+    t = tracks.bounds
+    meet = (
+        (bounds[:, None, 0] <= t[None, :, 2])
+        & (t[None, :, 0] <= bounds[:, None, 2])
+        & (bounds[:, None, 1] <= t[None, :, 3])
+        & (t[None, :, 1] <= bounds[:, None, 3])
+    )
+    instance, track = np.nonzero(same & meet)
+    return instance, track
+
+
+def _frame_ids(tracks: _Tracks, classes: np.ndarray, world: list[np.ndarray]) -> np.ndarray:
+    """One frame's ids; `tracks` updated with the frame's lines."""
+    lines = np.zeros(0, object)
+    if world:
+        owner = np.repeat(np.arange(len(world)), [len(line) for line in world])
+        lines = np.asarray(shapely.linestrings(np.concatenate(world), indices=owner), object)
+    buffers = shapely.buffer(lines, TOLERANCE_M)
+    lengths = shapely.length(lines)
+    instance, track = _candidate_pairs(tracks, classes, shapely.bounds(lines).reshape(-1, 4))
+    ids = np.full(len(lines), -1, np.int64)
+    if len(instance):
+        old = np.asarray(tracks.buffers, dtype=object)[track]
+        overlap = shapely.length(shapely.intersection(lines[instance], old))
+        shorter = np.minimum(lengths[instance], np.asarray(tracks.lengths)[track])
+        needed = np.minimum(MIN_OVERLAP_M, MIN_OVERLAP_SHARE * shorter)
+        quanta = np.round(overlap / QUANTUM_M).astype(np.int64)
+        keep = (quanta > 0) & (quanta >= np.round(needed / QUANTUM_M))
+        instance, track, quanta = instance[keep], track[keep], quanta[keep]
+        taken = np.zeros(len(tracks), bool)
+        for k in np.lexsort((instance, track, -quanta)).tolist():
+            if ids[instance[k]] < 0 and not taken[track[k]]:
+                ids[instance[k]] = track[k]
+                taken[track[k]] = True
+    for i in range(len(lines)):
+        if ids[i] < 0:
+            ids[i] = len(tracks)
+        tracks.update(int(ids[i]), int(classes[i]), lines[i], buffers[i])
+    return ids
+
+
+def scene_track_ids(samples: Sequence[MapSample], world_lines: WorldLines) -> list[np.ndarray]:
+    """int64 ids per sample (one scene, in time order), aligned with each sample's instances."""
+    tracks = _Tracks()
+    return [
+        _frame_ids(tracks, np.asarray(s.instance_class, np.int64), world_lines(s)) for s in samples
+    ]
+
+
+def with_track_ids(results: Sequence[object], world_lines: WorldLines) -> list[object]:
+    """A scene's converter results (samples and discards, in time order) with every sample's
+    `instance_track_id` set; discards pass through."""
+    samples = [r for r in results if isinstance(r, MapSample)]
+    ids = iter(scene_track_ids(samples, world_lines))
+    return [
+        replace(r, instance_track_id=next(ids)) if isinstance(r, MapSample) else r for r in results
+    ]
