@@ -25,6 +25,10 @@ NUSCENES_SYNTHETIC_HASH = "a1b8e86babc9e9bea230bb1be47e8276135571862c34d04dd310a
 AV2_SYNTHETIC_HASH = "96ffdd1ed5260fd13c9efab05de9e107cb861c740cabee34dbf88ec57ebf3f38"
 # Pinned from main at 584ab39 (before the batched centerline chaining of issue 15).
 NUSCENES_CENTERLINE_HASH = "c0dbdb2650385b1b1a535b8b771096472caf131993f6dff8f32463f05f5d600d"
+# The track ids (issue 26, docs/tracks.md) of the same conversions, beside their classes.
+TRACK_COLUMNS = ("sample_id", "instance_class", "instance_track_id")
+AV2_FIXTURE_TRACK_HASH = "e024cd3807d58a4b4ca1750356869569067dbde2f71b9ef4c8703babc65dca85"
+NUSCENES_SYNTHETIC_TRACK_HASH = "82940563fbaf048773c1ea00fc3b8a1bad36d16ebbf4a218e52d7acd1df4c093"
 
 
 @pytest.mark.fixtures
@@ -37,6 +41,7 @@ def test_av2_fixture_conversion_is_pinned(av2_sensor_val: Path, tmp_path: Path) 
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["num_samples"] == 640
     assert cache_data_hash(out) == AV2_FIXTURE_HASH
+    assert cache_data_hash(out, TRACK_COLUMNS) == AV2_FIXTURE_TRACK_HASH
 
 
 @pytest.mark.slow  # writes and converts a synthetic nuScenes dataset (~2 s)
@@ -50,6 +55,7 @@ def test_synthetic_nuscenes_conversion_is_pinned(tmp_path: Path) -> None:
     argv += ["--out", str(out), "--workers", "1", "--shard-size", "16"]
     assert prepare_nuscenes(argv) == 0
     assert cache_data_hash(out) == NUSCENES_SYNTHETIC_HASH
+    assert cache_data_hash(out, TRACK_COLUMNS) == NUSCENES_SYNTHETIC_TRACK_HASH
 
 
 @pytest.mark.slow  # writes and converts a synthetic nuScenes dataset with lanes (~2 s)

@@ -53,3 +53,4 @@ def test_ray_executor_writes_the_same_samples(dataroot: Path, tmp_path: Path) ->
     assert ours.sample_ids == theirs.sample_ids
     for a, b in zip(ours, theirs, strict=True):
         assert np.array_equal(a.instance_points, b.instance_points)
+        assert np.array_equal(a.instance_track_id, b.instance_track_id)

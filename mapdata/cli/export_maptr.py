@@ -1,6 +1,7 @@
 """`export_maptr`: a GT cache -> the MapTR code base's info pickle for that split.
 
     export_maptr --cache CACHE_DIR --root DATASET_ROOT --out FILE.pkl [--can-bus DIR]
+                 [--tracks TRACKS.pkl]
 
 FILE.pkl is what hustvl/MapTR maptrv2's `custom_nusc_map_converter.py` (nuScenes:
 `{"infos", "metadata"}`) or `custom_av2_map_converter.py` (AV2: `{"samples"}`) write, with the
@@ -49,33 +50,43 @@ def build_parser() -> argparse.ArgumentParser:
         "where absent, can_bus is 18 zeros and a warning counts the samples)",
     )
     parser.add_argument(
+        "--tracks",
+        metavar="FILE.pkl",
+        help="also write MapTracker's GT track file (*_gt_tracks.pkl) of the same samples "
+        "from the cache's track ids (docs/tracks.md)",
+    )
+    parser.add_argument(
         "--no-progress", action="store_true", help="no progress bar (default: shown on stderr)"
     )
     return parser
 
 
-def out_problem(out: Path) -> str | None:
+def out_problem(out: Path, flag: str = "--out") -> str | None:
     """Why the pickle cannot be written at `out` (a directory there, its folder missing, not a
-    folder or not writable), or None."""
+    folder or not writable), or None; the message names the option `flag`."""
     if out.is_dir():
-        return f"--out {out} is a directory, not a file"
+        return f"{flag} {out} is a directory, not a file"
     folder = out.parent
     if not folder.is_dir():
         what = "is not a directory" if folder.exists() else "does not exist"
-        return f"--out {out}: its folder {folder} {what}"
+        return f"{flag} {out}: its folder {folder} {what}"
     if not os.access(folder, os.W_OK | os.X_OK):
-        return f"--out {out}: cannot write in {folder}"
+        return f"{flag} {out}: cannot write in {folder}"
     try:
         with tempfile.TemporaryFile(dir=folder):
             pass
     except OSError as error:
-        return f"--out {out}: cannot write in {folder} ({error.strerror or error})"
+        return f"{flag} {out}: cannot write in {folder} ({error.strerror or error})"
     return None
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     problem = out_problem(Path(args.out))
+    if problem is None and args.tracks is not None:
+        problem = out_problem(Path(args.tracks), "--tracks")
+        if problem is None and Path(args.tracks).resolve() == Path(args.out).resolve():
+            problem = f"--tracks {args.tracks} is the --out file"
     if problem is not None:
         print(f"{PROG}: {problem}", file=sys.stderr)
         return 2
@@ -85,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
             args.root,
             args.out,
             can_bus=args.can_bus,
+            tracks=args.tracks,
             progress=not args.no_progress,
         )
     except InputError as error:

@@ -40,6 +40,7 @@ from mapdata.compat.maptr_export_sweeps import (
     scene_names,
 )
 from mapdata.compat.maptr_export_table import ExportTable, read_export_table
+from mapdata.compat.maptr_export_tracks import cache_track_ids, maptracker_tracks
 from mapdata.errors import InputError
 
 # The GT frame origin of the baseline's annotation per dataset.
@@ -179,30 +180,39 @@ def _without_gc() -> Iterator[None]:
             gc.enable()
 
 
+def _write_atomically(data: object, path: str | Path) -> None:
+    path = Path(path)
+    temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(temporary, "wb") as f:
+            dump_portable(data, f)
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+
+
 def export_maptr(
     cache_dir: str | Path,
     root: str,
     out: str | Path,
     *,
     can_bus: str | Path | None = None,
+    tracks: str | Path | None = None,
     progress: bool = False,
 ) -> ExportSummary:
-    """Write the info pickle of `cache_dir` to `out` (atomically: a temporary file renamed)."""
+    """Write the info pickle of `cache_dir` to `out` (atomically: a temporary file renamed),
+    and with `tracks` MapTracker's GT track file of the same samples there."""
     started = time.perf_counter()
     cache = MapCache(cache_dir)
-    out = Path(out)
-    temporary = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+    track_ids = cache_track_ids(cache) if tracks is not None else None
     with _without_gc():
         infos, table, warnings = build_maptr_infos(cache, root, can_bus=can_bus, progress=progress)
-        try:
-            with open(temporary, "wb") as f:
-                dump_portable(infos, f)
-            os.replace(temporary, out)
-        finally:
-            temporary.unlink(missing_ok=True)
+        if track_ids is not None and tracks is not None:
+            _write_atomically(maptracker_tracks(table, track_ids, cache.config.classes), tracks)
+        _write_atomically(infos, out)
     manifest = cache.manifest
     return ExportSummary(
-        out=out,
+        out=Path(out),
         dataset=str(manifest["dataset"]),
         split=str(manifest["split"]),
         num_samples=len(table),
