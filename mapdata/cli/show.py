@@ -1,4 +1,5 @@
-"""`mapdata show DIR [--sample ID | --index I] [--out PNG] [--pred FILE]`: one sample as a PNG."""
+"""`mapdata show DIR [--sample ID | --index I] [--out PNG] [--pred FILE] [--tracks [N]]`: one
+sample as a PNG, or with --tracks N consecutive frames of its scene coloured by track id."""
 
 from __future__ import annotations
 
@@ -7,8 +8,9 @@ import sys
 from pathlib import Path
 
 from mapdata.errors import InputError
-from mapdata.viz.render import DEFAULT_SCALE, DEFAULT_SCORE_THRESHOLD
-from mapdata.viz.source import show_sample
+from mapdata.viz.render import DEFAULT_SCALE, DEFAULT_SCORE_THRESHOLD, save_png
+from mapdata.viz.source import png_name, show_sample
+from mapdata.viz.tracks import DEFAULT_FRAMES, render_tracks, scene_window
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,6 +41,15 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"image pixels per raster pixel (default {DEFAULT_SCALE})",
     )
     parser.add_argument("--no-mask", action="store_true", help="leave out the mask tint")
+    parser.add_argument(
+        "--tracks",
+        type=int,
+        nargs="?",
+        const=DEFAULT_FRAMES,
+        metavar="N",
+        help=f"N consecutive frames of the sample's scene side by side (default {DEFAULT_FRAMES}),"
+        " each element coloured and labelled by its track id (docs/tracks.md)",
+    )
     return parser
 
 
@@ -51,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= args.scale <= 32:
         print(f"mapdata show: --scale must be in [1, 32], got {args.scale}", file=sys.stderr)
         return 2
+    if args.tracks is not None:
+        return _show_tracks(args)
     try:
         shown = show_sample(
             args.cache,
@@ -73,6 +86,30 @@ def main(argv: list[str] | None = None) -> int:
             f"mapdata show: {args.pred} has no predictions for {shown.sample_id}", file=sys.stderr
         )
     print(shown.path)
+    return 0
+
+
+def _show_tracks(args: argparse.Namespace) -> int:
+    if not 1 <= args.tracks <= 12:
+        print(
+            f"mapdata show: --tracks must be in [1, 12] frames, got {args.tracks}", file=sys.stderr
+        )
+        return 2
+    if args.pred is not None or args.sample is not None:
+        print("mapdata show: --tracks takes --index, not --sample or --pred", file=sys.stderr)
+        return 2
+    try:
+        samples, config = scene_window(args.cache, args.index or 0, args.tracks)
+        image = render_tracks(samples, config, args.scale)
+        out = args.out or Path(png_name(samples[0].sample_id).replace(".png", "_tracks.png"))
+        path = save_png(image, out)
+    except InputError as error:
+        print(f"mapdata show: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"mapdata show: {error}", file=sys.stderr)
+        return 1
+    print(path)
     return 0
 
 
