@@ -27,7 +27,7 @@ AV2_SYNTHETIC_HASH = "96ffdd1ed5260fd13c9efab05de9e107cb861c740cabee34dbf88ec57e
 NUSCENES_CENTERLINE_HASH = "c0dbdb2650385b1b1a535b8b771096472caf131993f6dff8f32463f05f5d600d"
 # The track ids (issue 26, docs/tracks.md) of the same conversions, beside their classes.
 TRACK_COLUMNS = ("sample_id", "instance_class", "instance_track_id")
-AV2_FIXTURE_TRACK_HASH = "e024cd3807d58a4b4ca1750356869569067dbde2f71b9ef4c8703babc65dca85"
+AV2_FIXTURE_TRACK_HASH = "a289c7d7bf2dfe34e83db25bd856fc9af9b346eba7f467c4dd38027894bfb5ce"
 NUSCENES_SYNTHETIC_TRACK_HASH = "82940563fbaf048773c1ea00fc3b8a1bad36d16ebbf4a218e52d7acd1df4c093"
 
 

@@ -134,6 +134,19 @@ def test_an_element_that_leaves_and_comes_back_over_its_last_seen_part_keeps_its
     assert [i.tolist() for i in ids] == [[0], [], [1], [0]]
 
 
+def test_a_short_piece_that_slides_along_its_element_faster_than_its_length_keeps_its_id() -> None:
+    """A boundary seen only in a ROI corner: each frame's 0.6 m piece starts 1 m (the ego's
+    motion) after the last one, so consecutive pieces never overlap."""
+    samples = [
+        frame(pose(x, 0, 0), [segment(x - 29.0, x - 28.4, 14.5)], [MapClass.BOUNDARY])
+        for x in np.arange(6) * 1.0
+    ]
+    assert [i.tolist() for i in scene_track_ids(samples, WORLD)] == [[0]] * 6
+    # Standing still, a piece 5 m further along is another element.
+    still = [frame(pose(0, 0, 0), [segment(x, x + 0.6, 14.5)], [MapClass.BOUNDARY]) for x in (0, 5)]
+    assert [i.tolist() for i in scene_track_ids(still, WORLD)] == [[0], [1]]
+
+
 def test_an_element_that_comes_back_elsewhere_gets_a_new_id() -> None:
     first = frame(pose(0, 0, 0), [segment(0, 20, 0)], [MapClass.DIVIDER])
     later = frame(pose(0, 0, 0), [segment(25, 45, 0)], [MapClass.DIVIDER])
