@@ -15,7 +15,7 @@ from mapdata.cli.show import main as show_main
 from mapdata.synthetic.cache_samples import synthetic_samples
 from mapdata.types import GTConfig, MapSample
 from mapdata.viz.layout import make_layout
-from mapdata.viz.tracks import TRACK_COLOURS, render_tracks, scene_window
+from mapdata.viz.tracks import TRACK_COLOURS, render_tracks, scene_window, track_colours
 
 CONFIG = GTConfig(roi=(-20.0, -10.0, 20.0, 10.0), num_points=5, resolution=0.5)
 
@@ -53,13 +53,15 @@ def test_each_panel_draws_every_id_in_its_colour(tmp_path: Path) -> None:
     samples = _tracked()[:3]
     image = render_tracks(samples, CONFIG, 2)
     width = make_layout(CONFIG, 2, 0).width
+    colour = track_colours(samples)
+    assert len(set(colour.values())) == min(len(colour), len(TRACK_COLOURS))
     assert image.shape[1] == 3 * width
     for k, sample in enumerate(samples):
         panel = image[:, k * width : (k + 1) * width]
         colours = {tuple(c) for c in panel.reshape(-1, 3).tolist()}
         assert sample.instance_track_id is not None
         for track in sample.instance_track_id.tolist():
-            assert TRACK_COLOURS[track % len(TRACK_COLOURS)] in colours
+            assert colour[track] in colours
 
 
 def test_show_tracks_writes_a_png_and_a_cache_without_ids_exits_2(

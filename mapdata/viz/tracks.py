@@ -22,7 +22,8 @@ from mapdata.viz.render import (
     line_thickness,
 )
 
-# Well separated hues for ids (id k gets TRACK_COLOURS[k % len]); none is the background.
+# Well separated colours for the ids of a picture (the k-th smallest id shown gets colour
+# k % len, so up to 14 ids never share one); none is the background.
 TRACK_COLOURS: tuple[Colour, ...] = (
     (230, 25, 75),
     (60, 180, 75),
@@ -80,14 +81,20 @@ def scene_window(
     return samples, cache.config
 
 
-def track_colour(track_id: int) -> Colour:
-    return TRACK_COLOURS[int(track_id) % len(TRACK_COLOURS)]
+def track_colours(samples: Sequence[MapSample]) -> dict[int, Colour]:
+    """The colour of every id the samples show: by rank among them, so a picture of at most
+    len(TRACK_COLOURS) ids gives each its own."""
+    ids = sorted(
+        {int(t) for s in samples if s.instance_track_id is not None for t in s.instance_track_id}
+    )
+    return {track: TRACK_COLOURS[k % len(TRACK_COLOURS)] for k, track in enumerate(ids)}
 
 
 def render_tracks(samples: Sequence[MapSample], config: GTConfig, scale: int) -> np.ndarray:
     """RGB uint8 picture: one panel per sample, left to right, lines in their id's colour with
     the id written at the line's first vertex; header: sample id, frame offset, id count."""
     layout = make_layout(config, scale, 0)
+    colour = track_colours(samples)
     panels = []
     for offset, sample in enumerate(samples):
         image = np.full((layout.height, layout.width, 3), BACKGROUND, dtype=np.uint8)
@@ -98,12 +105,12 @@ def render_tracks(samples: Sequence[MapSample], config: GTConfig, scale: int) ->
         ids = sample.instance_track_id.tolist()
         lines = [layout.to_image(np.asarray(p)[:, :2]) for p in sample.instance_polyline]
         for pixels, track in zip(lines, ids, strict=True):
-            draw.polyline(image, pixels, track_colour(track), line_thickness(scale))
+            draw.polyline(image, pixels, colour[track], line_thickness(scale))
         for pixels, track, class_id in zip(lines, ids, sample.instance_class.tolist(), strict=True):
             u, v = (round(c) for c in pixels[0])
-            draw.disc(image, pixels[0], max(3.0, 0.6 * scale), track_colour(track), INK)
+            draw.disc(image, pixels[0], max(3.0, 0.6 * scale), colour[track], INK)
             label = f"{track} {ALL_CLASS_NAMES[class_id][:3]}"
-            draw.text(image, label, (u + 6, v - 4), track_colour(track), ID_FONT)
+            draw.text(image, label, (u + 6, v - 4), colour[track], ID_FONT)
         header = [
             sample.sample_id,
             f"t+{offset} | scene {sample.scene_id} | {sample.num_instances} instances, "
