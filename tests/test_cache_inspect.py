@@ -5,8 +5,10 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mapdata.cache.writer import CacheWriter
@@ -85,3 +87,17 @@ def test_summary_counts_instances_per_class_of_the_config(
     assert inspect_main([str(out)]) == 0
     summary = capsys.readouterr().out
     assert "instances: 30 (10 divider, 5 ped_crossing, 0 boundary, 15 centerline)\n" in summary
+
+
+def test_summary_says_how_many_samples_record_track_ids(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = GTConfig(roi=(-20.0, -10.0, 20.0, 10.0), num_points=5, resolution=1.0)
+    samples = synthetic_samples(3, config)
+    with CacheWriter(tmp_path / "c", config, "synthetic", "val") as writer:
+        writer.add(replace(samples[0], instance_track_id=np.arange(samples[0].num_instances)))
+        for sample in samples[1:]:
+            writer.add(sample)
+    assert inspect_main([str(tmp_path / "c")]) == 0
+    out = capsys.readouterr().out
+    assert "track ids: recorded for 1 of 3 samples" in out and "--overwrite" in out

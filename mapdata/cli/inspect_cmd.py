@@ -74,6 +74,23 @@ def class_counts(directory: str | Path, manifest: Manifest) -> dict[str, int]:
     return {name: int(totals[ALL_CLASS_NAMES.index(name)]) for name in manifest.config.classes}
 
 
+def track_id_line(directory: str | Path, manifest: Manifest) -> str:
+    """How many samples record `instance_track_id` (shards of older formats have none)."""
+    recorded = 0
+    for shard in manifest.shards:
+        path = Path(directory) / shard.file
+        if "instance_track_id" in pq.read_schema(path).names:
+            column = pq.read_table(path, columns=["instance_track_id"])["instance_track_id"]
+            recorded += len(column) - column.null_count
+    total = manifest.num_samples
+    if recorded == total:
+        return f"track ids: recorded for all {total} samples"
+    return (
+        f"track ids: recorded for {recorded} of {total} samples (the others were written "
+        "before track ids were recorded; --overwrite rebuilds them)"
+    )
+
+
 def counts_line(counts: dict[str, int]) -> str:
     per_class = ", ".join(f"{n} {name}" for name, n in counts.items())
     return f"instances: {sum(counts.values())} ({per_class})"
@@ -90,6 +107,7 @@ def inspect_main(argv: list[str] | None = None) -> int:
         print(line)
     try:
         print(counts_line(class_counts(args.dir, manifest)))
+        print(track_id_line(args.dir, manifest))
     except InputError as error:
         print(f"problem: {error} (--verify checks every shard)", file=sys.stderr)
         if not args.verify:
