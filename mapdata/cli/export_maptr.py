@@ -23,7 +23,6 @@ import sys
 import tempfile
 from pathlib import Path
 
-from mapdata.compat.maptr_export import export_maptr
 from mapdata.errors import InputError
 
 PROG = "export_maptr"
@@ -90,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     if problem is not None:
         print(f"{PROG}: {problem}", file=sys.stderr)
         return 2
+    from mapdata.compat.maptr_export import export_maptr  # after parsing: --help stays light
+
     try:
         summary = export_maptr(
             args.cache,
