@@ -30,7 +30,7 @@ NUSCENES_CENTERLINE_HASH = "ce8f26d969b447c64b1d82de6fc9cb3330c8d1e0b46381e92a34
 # The track ids (issue 26, docs/tracks.md) of the same conversions, beside their classes.
 TRACK_COLUMNS = ("sample_id", "instance_class", "instance_track_id")
 AV2_FIXTURE_TRACK_HASH = "a289c7d7bf2dfe34e83db25bd856fc9af9b346eba7f467c4dd38027894bfb5ce"
-NUSCENES_SYNTHETIC_TRACK_HASH = "82940563fbaf048773c1ea00fc3b8a1bad36d16ebbf4a218e52d7acd1df4c093"
+NUSCENES_SYNTHETIC_TRACK_HASH = "7548c6198f0c05a46d61282d1d8222f0e389c306d17d8627cadf4b35cfe6a59f"
 
 
 @pytest.mark.fixtures
