@@ -221,3 +221,22 @@ def test_a_partly_cached_scene_gets_the_ids_of_a_whole_conversion(nuscenes_root:
         assert [r.sample_id for r in rest] == [s.sample_id for s in whole[cached:]]
         for got, want in zip(rest, whole[cached:], strict=True):
             assert got.instance_track_id.tolist() == want.instance_track_id.tolist()
+
+
+def test_a_partly_cached_av2_log_gets_the_ids_of_a_whole_conversion(tmp_path: Path) -> None:
+    from mapdata.converters.av2.converter import Av2Converter
+    from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_split
+    from mapdata.types import GTConfig
+
+    write_av2_split(tmp_path / "av2", "val", [SyntheticAv2Log("log-t", seed=4, num_sweeps=40)])
+    converter = Av2Converter(tmp_path / "av2", "val", GTConfig())
+    task = converter.list_tasks().tasks[0]
+    whole = [r for r in converter.convert_task(task, frozenset()) if isinstance(r, MapSample)]
+    assert sum(s.num_instances for s in whole) > len(whole)
+    for cached in (1, len(whole) // 2, len(whole) - 1):
+        skip = frozenset(s.sample_id for s in whole[:cached])
+        rest = [r for r in converter.convert_task(task, skip) if isinstance(r, MapSample)]
+        assert [r.sample_id for r in rest] == [s.sample_id for s in whole[cached:]]
+        for got, want in zip(rest, whole[cached:], strict=True):
+            assert got.instance_track_id.tolist() == want.instance_track_id.tolist()
+    assert converter.convert_task(task, frozenset(s.sample_id for s in whole)) == []

@@ -21,7 +21,7 @@ import numpy as np
 import shapely
 
 from mapdata.geometry import Frame
-from mapdata.types import MapSample
+from mapdata.types import Discard, MapSample
 
 TOLERANCE_M = 0.05  # a point of a new line within this of an old line lies on it
 MIN_OVERLAP_M = 1.0  # overlap that always matches ...
@@ -205,7 +205,9 @@ def scene_track_ids(samples: Sequence[MapSample], world_lines: WorldLines) -> li
     return result
 
 
-def with_track_ids(results: Sequence[object], world_lines: WorldLines) -> list[object]:
+def with_track_ids(
+    results: Sequence[MapSample | Discard], world_lines: WorldLines
+) -> list[MapSample | Discard]:
     """A scene's converter results (samples and discards, in time order) with every sample's
     `instance_track_id` set; discards pass through."""
     samples = [r for r in results if isinstance(r, MapSample)]
