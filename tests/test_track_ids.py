@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from mapdata.cache.reader import MapCache
 from mapdata.cli.prepare_nuscenes import main as prepare_nuscenes
 from mapdata.converters.track_ids import planar_world_lines, scene_track_ids
+from mapdata.geometry import Frame
 from mapdata.types import MapClass, MapSample
 
 WORLD = planar_world_lines("ego")
@@ -26,15 +27,20 @@ def pose(x: float, y: float, yaw: float) -> np.ndarray:
     return matrix
 
 
-def frame(ego2global: np.ndarray, lines: list[np.ndarray], classes: list[int]) -> MapSample:
-    """A sample whose instances are these world-frame lines, moved into its ego frame."""
-    yaw = math.atan2(ego2global[1, 0], ego2global[0, 0])
-    c, s = math.cos(yaw), math.sin(yaw)
+def frame(
+    ego2global: np.ndarray,
+    lines: list[np.ndarray],
+    classes: list[int],
+    origin: str = "ego",
+    lidar2ego: np.ndarray | None = None,
+) -> MapSample:
+    """A sample whose instances are these world-frame lines, moved into its GT frame."""
+    lidar2ego = np.eye(4) if lidar2ego is None else lidar2ego
+    gt = Frame.from_pose(ego2global, origin, lidar2ego)
     local = []
     for line in lines:
-        dx, dy = line[:, 0] - ego2global[0, 3], line[:, 1] - ego2global[1, 3]
-        xy = np.stack([dx * c + dy * s, -dx * s + dy * c, np.zeros(len(line))], axis=1)
-        local.append(xy.astype(np.float32))
+        xy = gt.to_frame_xy(line)
+        local.append(np.concatenate([xy, np.zeros((len(xy), 1))], axis=1).astype(np.float32))
     return MapSample(
         sample_id=f"s{len(lines)}",
         dataset="t",
@@ -43,7 +49,7 @@ def frame(ego2global: np.ndarray, lines: list[np.ndarray], classes: list[int]) -
         location="here",
         timestamp_ns=0,
         ego2global=ego2global,
-        lidar2ego=np.eye(4),
+        lidar2ego=lidar2ego,
         cameras=[],
         instance_class=np.asarray(classes, np.int8),
         instance_closed=np.zeros(len(lines), bool),
@@ -62,6 +68,8 @@ def segment(x0: float, x1: float, y: float) -> np.ndarray:
     origin=st.tuples(st.floats(-1e4, 1e4), st.floats(-1e4, 1e4)),
     num_lines=st.integers(1, 6),
     order_seed=st.integers(0, 1000),
+    gt_origin=st.sampled_from(["ego", "lidar"]),
+    mount_yaw=st.floats(-math.pi, math.pi),
 )
 def test_a_static_element_keeps_one_id_and_different_elements_never_share_one(
     steps: list[float],
@@ -69,9 +77,12 @@ def test_a_static_element_keeps_one_id_and_different_elements_never_share_one(
     origin: tuple[float, float],
     num_lines: int,
     order_seed: int,
+    gt_origin: str,
+    mount_yaw: float,
 ) -> None:
     """Parallel lines 2 m apart seen through a 40 m window moving along them, from ego poses
-    of any heading, instances in any order: each line has one id, each id one line."""
+    of any heading, GT in the ego or a lidar frame of any mounting, instances in any order:
+    each line has one id, each id one line."""
     rng = np.random.default_rng(order_seed)
     ox, oy = origin
     starts = np.concatenate([[0.0], np.cumsum(steps)])
@@ -80,9 +91,10 @@ def test_a_static_element_keeps_one_id_and_different_elements_never_share_one(
         order = rng.permutation(num_lines)
         lines = [segment(ox + start, ox + start + 40.0, oy + 2.0 * k) for k in order]
         ego = pose(ox + start + 20.0, oy + 1.0, yaws[f % len(yaws)])
-        samples.append(frame(ego, lines, [MapClass.DIVIDER] * num_lines))
+        lidar = pose(1.0, -0.5, mount_yaw)
+        samples.append(frame(ego, lines, [MapClass.DIVIDER] * num_lines, gt_origin, lidar))
         owners.append(order)
-    ids = scene_track_ids(samples, WORLD)
+    ids = scene_track_ids(samples, planar_world_lines(gt_origin))
     line_of_id: dict[int, int] = {}
     for frame_ids, order in zip(ids, owners, strict=True):
         assert len(set(frame_ids.tolist())) == num_lines
