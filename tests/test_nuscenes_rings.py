@@ -1,6 +1,6 @@
 """nuScenes crossing and boundary rings: vertex sequences equal to the baseline's chain.
 
-`tests/reference/nuscenes_rings.py` performs GT_SPEC rule 2's chain of shapely operations
+`tests/reference/nuscenes_rings.py` performs docs/gt_rules.md, rule 2's chain of shapely operations
 literally, per record; the converter's batched `RingIndex` must give the same lines, vertex
 for vertex (count, order, first vertex, coordinates), on hypothesis polygons and on synthetic
 maps; a zero-area ring of the union is an instance (rule 3); and on the synthetic nuScenes the

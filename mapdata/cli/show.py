@@ -49,6 +49,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-mask", action="store_true", help="leave out the mask tint (default: off)"
     )
     parser.add_argument(
+        "--side-by-side",
+        action="store_true",
+        help="GT and predictions in two panels with metre axes (needs --pred) (default: off)",
+    )
+    parser.add_argument(
         "--tracks",
         type=int,
         nargs="?",
@@ -71,6 +76,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.tracks is not None:
         return _show_tracks(args)
+    if args.side_by_side and args.pred is None:
+        print("mapdata show: --side-by-side needs --pred FILE", file=sys.stderr)
+        return 2
     try:
         shown = show_sample(
             args.cache,
@@ -81,6 +89,7 @@ def main(argv: list[str] | None = None) -> int:
             score_threshold=args.score_threshold,
             scale=args.scale,
             show_mask=not args.no_mask,
+            side_by_side=args.side_by_side,
         )
     except InputError as error:
         print(f"mapdata show: {error}", file=sys.stderr)
@@ -102,8 +111,11 @@ def _show_tracks(args: argparse.Namespace) -> int:
             f"mapdata show: --tracks must be in [1, 12] frames, got {args.tracks}", file=sys.stderr
         )
         return 2
-    if args.pred is not None or args.sample is not None:
-        print("mapdata show: --tracks takes --index, not --sample or --pred", file=sys.stderr)
+    if args.pred is not None or args.sample is not None or args.side_by_side:
+        print(
+            "mapdata show: --tracks takes --index, not --sample, --pred or --side-by-side",
+            file=sys.stderr,
+        )
         return 2
     try:
         samples, config = scene_window(args.cache, args.index or 0, args.tracks)
