@@ -27,6 +27,10 @@ AV2_SYNTHETIC_HASH = "96ffdd1ed5260fd13c9efab05de9e107cb861c740cabee34dbf88ec57e
 # Pinned from main at 584ab39 (before the batched centerline chaining of issue 15), re-pinned
 # at issue 21 (crossing and boundary vertex sequences; centerlines and dividers unchanged).
 NUSCENES_CENTERLINE_HASH = "ce8f26d969b447c64b1d82de6fc9cb3330c8d1e0b46381e92a34ed06f560f59c"
+# The track ids (issue 26, docs/tracks.md) of the same conversions, beside their classes.
+TRACK_COLUMNS = ("sample_id", "instance_class", "instance_track_id")
+AV2_FIXTURE_TRACK_HASH = "a289c7d7bf2dfe34e83db25bd856fc9af9b346eba7f467c4dd38027894bfb5ce"
+NUSCENES_SYNTHETIC_TRACK_HASH = "7548c6198f0c05a46d61282d1d8222f0e389c306d17d8627cadf4b35cfe6a59f"
 
 
 @pytest.mark.fixtures
@@ -39,6 +43,7 @@ def test_av2_fixture_conversion_is_pinned(av2_sensor_val: Path, tmp_path: Path) 
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["num_samples"] == 640
     assert cache_data_hash(out) == AV2_FIXTURE_HASH
+    assert cache_data_hash(out, TRACK_COLUMNS) == AV2_FIXTURE_TRACK_HASH
 
 
 @pytest.mark.slow  # writes and converts a synthetic nuScenes dataset (~2 s)
@@ -52,6 +57,7 @@ def test_synthetic_nuscenes_conversion_is_pinned(tmp_path: Path) -> None:
     argv += ["--out", str(out), "--workers", "1", "--shard-size", "16"]
     assert prepare_nuscenes(argv) == 0
     assert cache_data_hash(out) == NUSCENES_SYNTHETIC_HASH
+    assert cache_data_hash(out, TRACK_COLUMNS) == NUSCENES_SYNTHETIC_TRACK_HASH
 
 
 @pytest.mark.slow  # writes and converts a synthetic nuScenes dataset with lanes (~2 s)

@@ -1,5 +1,6 @@
-"""`mapdata show DIR [--sample ID | --index I] [--out PNG] [--pred FILE] [--cameras]`: one
-sample as a PNG, top-down, or with `--cameras` also drawn into every camera image."""
+"""`mapdata show DIR [--sample ID | --index I] [--out PNG] [--pred FILE] [--cameras | --tracks
+[N]]`: one sample as a PNG, top-down; with `--cameras` also drawn into every camera image; with
+`--tracks N` N consecutive frames of its scene coloured by track id."""
 
 from __future__ import annotations
 
@@ -8,8 +9,9 @@ import sys
 from pathlib import Path
 
 from mapdata.errors import InputError
-from mapdata.viz.render import DEFAULT_SCALE, DEFAULT_SCORE_THRESHOLD
-from mapdata.viz.source import show_cameras, show_sample
+from mapdata.viz.render import DEFAULT_SCALE, DEFAULT_SCORE_THRESHOLD, save_png
+from mapdata.viz.source import png_name, show_cameras, show_sample
+from mapdata.viz.tracks import DEFAULT_FRAMES, render_tracks, scene_window
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -64,6 +66,15 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="GT and predictions in two panels with metre axes (needs --pred) (default: off)",
     )
+    parser.add_argument(
+        "--tracks",
+        type=int,
+        nargs="?",
+        const=DEFAULT_FRAMES,
+        metavar="N",
+        help=f"N consecutive frames of the sample's scene side by side (default {DEFAULT_FRAMES}),"
+        " each element coloured and labelled by its track id (docs/tracks.md)",
+    )
     return parser
 
 
@@ -76,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= args.scale <= 32:
         print(f"mapdata show: --scale must be in [1, 32], got {args.scale}", file=sys.stderr)
         return 2
+    if args.tracks is not None:
+        return _show_tracks(args)
     if args.side_by_side and args.pred is None:
         print("mapdata show: --side-by-side needs --pred FILE", file=sys.stderr)
         return 2
@@ -150,6 +163,34 @@ def _show_cameras(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     print(shown.path)
+    return 0
+
+
+def _show_tracks(args: argparse.Namespace) -> int:
+    if not 1 <= args.tracks <= 12:
+        print(
+            f"mapdata show: --tracks must be in [1, 12] frames, got {args.tracks}", file=sys.stderr
+        )
+        return 2
+    if args.pred is not None or args.sample is not None or args.side_by_side or args.cameras:
+        print(
+            "mapdata show: --tracks takes --index, not --sample, --pred, --side-by-side or "
+            "--cameras",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        samples, config = scene_window(args.cache, args.index or 0, args.tracks)
+        image = render_tracks(samples, config, args.scale)
+        out = args.out or Path(png_name(samples[0].sample_id).replace(".png", "_tracks.png"))
+        path = save_png(image, out)
+    except InputError as error:
+        print(f"mapdata show: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"mapdata show: {error}", file=sys.stderr)
+        return 1
+    print(path)
     return 0
 
 
