@@ -38,6 +38,10 @@ _SCHEDULE = ("steps", "batch_size", "lr", "warmup_steps")
 _MODEL = ("embed_dims", "num_queries", "num_layers", "global_layers", "grl_hidden")
 
 
+# Frames per segment of `--sequential` given without a number.
+SEQUENTIAL_SEGMENT_LENGTH = 10
+
+
 def _preset_value(preset: Preset, name: str) -> Any:
     return getattr(preset, name) if name in _SCHEDULE else getattr(preset.model, name)
 
@@ -101,6 +105,17 @@ def _parser() -> argparse.ArgumentParser:
         help="clip the gradient norm to this; 0: no clipping (default: %(default)s)",
     )
     add("--seed", type=int, default=defaults.seed, help="seed of everything (default: %(default)s)")
+    add(
+        "--sequential",
+        type=int,
+        nargs="?",
+        const=SEQUENTIAL_SEGMENT_LENGTH,
+        default=defaults.sequential,
+        metavar="SEGMENT_LENGTH",
+        help="scene-sequential batches: each batch slot walks a scene forward in segments of "
+        f"this many frames (mapdata.SequenceSampler; {SEQUENTIAL_SEGMENT_LENGTH} when given "
+        "without a number); default: shuffled frames",
+    )
     add(
         "--val-every",
         type=int,
@@ -171,6 +186,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         weight_decay=args.weight_decay,
         grad_clip=args.grad_clip,
         seed=args.seed,
+        sequential=args.sequential,
         val_every=args.val_every,
         checkpoint_every=args.checkpoint_every,
         log_every=args.log_every,

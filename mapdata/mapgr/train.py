@@ -23,6 +23,7 @@ from torch import nn
 from tqdm import tqdm
 
 from mapdata.cache.reader import INTERVAL_SCOPES
+from mapdata.cache.sequence import SequenceSampler
 from mapdata.errors import InputError
 from mapdata.mapgr.bev import DEGRADED_MASK_KEY
 from mapdata.mapgr.checkpoint import (
@@ -86,6 +87,7 @@ class TrainConfig:
     min_lr_ratio: float = 1e-3
     grad_clip: float = 35.0
     seed: int = 0
+    sequential: int = 0  # segment length of scene-sequential batches; 0: shuffled frames
     val_every: int = 0
     checkpoint_every: int = 0
     log_every: int = 10
@@ -110,6 +112,7 @@ class TrainConfig:
             "checkpoint_every": 0,
             "threads": 0,
             "stop_at": 0,
+            "sequential": 0,
         }
         for name, minimum in at_least.items():
             if getattr(self, name) < minimum:
@@ -325,9 +328,7 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
             write_json(out / METRICS_NAME, metrics)
         barrier(context)
 
-    sampler = StepSampler(
-        len(train_data), config.batch_size, config.seed, context.rank, context.world_size
-    )
+    sampler = _step_sampler(config, train_data, context.rank, context.world_size)
     metres = _metres_per_unit(train_data.roi)
     end_step = config.stop_at if 0 < config.stop_at < config.steps else config.steps
     max_norm = config.grad_clip if config.grad_clip > 0 else math.inf
@@ -351,7 +352,7 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
                 interrupts.check()
                 progress.in_step = True
                 started = time.perf_counter()
-                batch = batch_to_device(train_data.batch(sampler.indices(step)), device)
+                batch = batch_to_device(train_data.batch(sampler(step)), device)
                 generator = _generator(config.seed, _TRAIN_STREAM, step, context.rank)
                 batch = add_degraded_mask(batch, train_data.roi, config.degrade, generator)
                 with autocast(config.amp, device):
@@ -432,6 +433,20 @@ def _open_validation(config: TrainConfig) -> CacheData | None:
     if interval is None:
         interval = protocol_interval(CacheData(config.val_data).dataset_name)
     return CacheData(config.val_data, interval, config.val_interval_scope, config.ordering)
+
+
+def _step_sampler(
+    config: TrainConfig, data: CacheData, rank: int, world_size: int
+) -> Callable[[int], list[int]]:
+    """The indices each step reads: shuffled frames (`StepSampler`) or, with
+    `config.sequential`, scene-sequential segments of that length (`SequenceSampler`, its
+    epochs end to end; the single-frame model ignores the segment starts)."""
+    if config.sequential:
+        sequence = SequenceSampler(
+            data.dataset, config.batch_size, config.sequential, True, config.seed, rank, world_size
+        )
+        return sequence.at_step
+    return StepSampler(len(data), config.batch_size, config.seed, rank, world_size).indices
 
 
 def _checkpoint_state(
