@@ -208,6 +208,9 @@ class MapSample:
     # Format 3 (None where not computed): metres from this sample's ego position to the nearest
     # sample of the split set's training split in the same city (inf: the city has none).
     nearest_train_m: float | None = None
+    # Format 3 (None where not recorded): int64 [N], each instance's map-element id within the
+    # scene, the same in every frame where the element is visible (docs/tracks.md).
+    instance_track_id: np.ndarray | None = None
 
     @property
     def num_instances(self) -> int:

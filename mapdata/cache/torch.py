@@ -16,6 +16,7 @@ import torch
 from torch.utils.data import Dataset
 
 from mapdata.cache.batch import SampleBatch
+from mapdata.cache.history import HistoryBatch, HistoryReader, collate_history
 from mapdata.cache.reader import MapCache
 from mapdata.permute import RingRotations, fill_orderings, ring_rotations
 from mapdata.resample import ArcTable
@@ -136,6 +137,9 @@ class MapDataset(Dataset):
     Reads only the columns a training batch needs (classes, closed flags, polylines, points,
     and the mask when `with_mask`). `interval` / `interval_scope` select frames as `MapCache`
     does; `ordering` is the orderings mode of `collate` (a read-time choice, any cache).
+    `history=k` adds each sample's k previous frames of its scene, moved into its GT frame
+    (`mapdata.cache.history`): `__getitems__` then gives (SampleBatch, HistoryBatch) and
+    `collate` the "history_*" keys of `collate_history`.
     """
 
     def __init__(
@@ -148,6 +152,7 @@ class MapDataset(Dataset):
         dims: int = 2,
         ordering: str = "maptr_v2",
         with_mask: bool = True,
+        history: int = 0,
     ) -> None:
         if ordering not in ORDERINGS:
             raise ValueError(f"ordering must be one of {ORDERINGS}, got {ordering!r}")
@@ -164,6 +169,7 @@ class MapDataset(Dataset):
         self.ordering = ordering
         if dims not in (2, 3):
             raise ValueError(f"dims must be 2 or 3, got {dims}")
+        self.history = HistoryReader(self.cache, history) if history else None
 
     def __len__(self) -> int:
         return len(self.cache)
@@ -171,14 +177,26 @@ class MapDataset(Dataset):
     def __getitem__(self, index: int) -> MapSample:
         return self.cache[index]
 
-    def __getitems__(self, indices: Sequence[int]) -> SampleBatch:
+    def __getitems__(
+        self, indices: Sequence[int]
+    ) -> SampleBatch | tuple[SampleBatch, HistoryBatch]:
         """A whole batch at once, flat (the DataLoader calls this instead of `__getitem__`
-        per index when it exists, and hands the result to `collate`)."""
-        return self.cache.read_batch(indices)
+        per index when it exists, and hands the result to `collate`); with `history`, the
+        batch and its previous frames."""
+        batch = self.cache.read_batch(indices)
+        return batch if self.history is None else (batch, self.history.read(indices))
 
-    def collate(self, samples: SampleBatch | Sequence[MapSample]) -> dict[str, Any]:
+    def collate(
+        self, samples: SampleBatch | tuple[SampleBatch, HistoryBatch] | Sequence[MapSample]
+    ) -> dict[str, Any]:
         """`collate_batch` with this dataset's config and options (picklable); accepts a
-        SampleBatch (`__getitems__`) or a list of MapSamples (`__getitem__`)."""
+        SampleBatch (`__getitems__`) or a list of MapSamples (`__getitem__`, no history), or
+        `__getitems__`'s (batch, history) pair, whose history keys it adds."""
+        if isinstance(samples, tuple):
+            batch, history = samples
+            collated = self.collate(batch)
+            options = {"normalize": self.normalize, "dims": self.dims}
+            return collated | collate_history(history, batch, self.config, **options)
         if not isinstance(samples, SampleBatch):
             samples = SampleBatch.from_samples(samples, self.config)
         return collate_batch(
