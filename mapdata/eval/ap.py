@@ -50,6 +50,28 @@ def mean_ap(ap: dict[str, dict[float, float]], thresholds: tuple[float, ...]) ->
 
 
 @dataclass(frozen=True)
+class ConsistencyResult:
+    """MapTracker's consistency-aware AP (`mapdata.eval.consistency`): C-AP per class name per
+    threshold, their mean (C-mAP) and the plain mAP over the same thresholds."""
+
+    ap: dict[str, dict[float, float]]
+    c_map: float
+    plain_map: float
+    thresholds: tuple[float, ...]
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """The `"consistency"` record of the result JSON."""
+        return {
+            "thresholds": list(self.thresholds),
+            "ap": {
+                name: {threshold_key(t): value for t, value in per.items()}
+                for name, per in self.ap.items()
+            },
+            "mAP": self.plain_map,
+        }
+
+
+@dataclass(frozen=True)
 class EvalResult:
     """AP per class name per threshold (metres, float keys), the protocol's mean APs by name
     (MapTR: mAP_1, mAP_2; StreamMapNet: mAP), counts for the report, the dimensions the
@@ -62,6 +84,7 @@ class EvalResult:
     num_pred: dict[str, int]
     scoring: Scoring
     dims: int = 2
+    consistency: ConsistencyResult | None = None
 
     @property
     def mAP_1(self) -> float:
@@ -84,6 +107,14 @@ class EvalResult:
             "num_samples": self.num_samples,
             "dims": self.dims,
             "protocol": self.scoring.to_json_dict(),
+            **(
+                {}
+                if self.consistency is None
+                else {
+                    "C-mAP": self.consistency.c_map,
+                    "consistency": self.consistency.to_json_dict(),
+                }
+            ),
         }
 
     def summary(self) -> str:

@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import multiprocessing
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from tqdm import tqdm
 
 from mapdata.errors import InputError
-from mapdata.eval.ap import EvalResult, average_precision, mean_ap
+from mapdata.eval.ap import ConsistencyResult, EvalResult, average_precision, mean_ap
+from mapdata.eval.consistency import Tracks, consistent_true_positives
 from mapdata.eval.matching import LineSet, greedy_true_positives, nearest_gt
 from mapdata.eval.protocol import MAPTR_SCORING, Scoring
 from mapdata.eval.resample import resample_flat_coordinates
@@ -63,6 +64,7 @@ class _BatchOutcome:
     score: np.ndarray
     true_positive: np.ndarray
     gt_class: np.ndarray
+    gt_rank: np.ndarray  # position in its frame of the nearest GT (-1: none within max tau)
 
 
 def evaluate(
@@ -77,6 +79,7 @@ def evaluate(
     pred_source: str = "<predictions>",
     dims: int = 2,
     scoring: Scoring = MAPTR_SCORING,
+    consistency: Tracks | None = None,
 ) -> EvalResult:
     """AP per class and threshold and the scoring's mean APs (default MapTR's mAP_1 and mAP_2,
     GT_SPEC "Evaluation"; `scoring` may be another protocol's, `Protocol.scoring(roi)`).
@@ -89,13 +92,15 @@ def evaluate(
     Predictions for a sample id absent from `gt` raise InputError naming it; a GT frame
     without predictions counts its GT as missed. `gt_source` / `pred_source` name the inputs
     in error messages (the CLI passes the file paths). `dims` 2 scores x, y; 3 scores x, y, z
-    (every polyline then needs 3 columns, an InputError naming it otherwise).
+    (every polyline then needs 3 columns, an InputError naming it otherwise). `consistency`
+    (track ids of GT and predictions, `mapdata.eval.consistency`) adds MapTracker's C-mAP.
     """
     if dims not in (2, 3):
         raise ValueError(f"dims must be 2 or 3, got {dims}")
     scored = scored_class_ids(classes)
     requested = _check_thresholds(scoring.ap_thresholds if thresholds is None else thresholds)
-    evaluated = tuple(sorted(set(requested) | set(scoring.ap_thresholds)))
+    extra = () if consistency is None else consistency.thresholds
+    evaluated = tuple(sorted(set(requested) | set(scoring.ap_thresholds) | set(extra)))
     unknown = sorted(set(pred) - set(gt))
     if unknown:
         raise InputError(
@@ -122,7 +127,12 @@ def evaluate(
         for outcome in _run(batches, workers):
             outcomes.append(outcome)
             bar.update()
-    return _summarize(outcomes, scored, evaluated, requested, len(sample_ids), dims, scoring)
+    summary = _summarize(outcomes, scored, evaluated, requested, len(sample_ids), dims, scoring)
+    if consistency is None:
+        return summary
+    return replace(
+        summary, consistency=_consistency(outcomes, scored, evaluated, sample_ids, consistency)
+    )
 
 
 def scored_class_ids(classes: Sequence[str]) -> tuple[int, ...]:
@@ -182,7 +192,18 @@ def match_batch(batch: _Batch) -> _BatchOutcome:
         score=batch.pred_score,
         true_positive=true_positive,
         gt_class=gt.class_id,
+        gt_rank=_rank_in_frame(best, gt.frame),
     )
+
+
+def _rank_in_frame(best: np.ndarray, gt_frame: np.ndarray) -> np.ndarray:
+    """The position within its frame of each prediction's nearest GT (-1 where none); GT rows
+    are in frame order."""
+    if not len(gt_frame):
+        return np.full(len(best), -1, np.int64)
+    nearest = np.maximum(best, 0)
+    first = np.searchsorted(gt_frame, gt_frame[nearest], side="left")
+    return np.where(best >= 0, nearest - first, -1).astype(np.int64)
 
 
 def _batches(
@@ -343,6 +364,54 @@ def _check_scores(score: np.ndarray, num_classes: int, sample_id: str, source: s
     if not np.isfinite(score).all():
         index = int(np.flatnonzero(~np.isfinite(score))[0])
         raise InputError(source, sample_id, f"prediction {index}: score is not finite")
+
+
+def _consistency(
+    outcomes: list[_BatchOutcome],
+    scored: tuple[int, ...],
+    evaluated: tuple[float, ...],
+    sample_ids: list[str],
+    tracks: Tracks,
+) -> ConsistencyResult:
+    """C-AP per class and C-mAP threshold: the plain pooled AP of the TP flags after the
+    consistency rule (`mapdata.eval.consistency`), and the plain mAP over the same
+    thresholds beside it."""
+
+    def joined(name: str, empty: np.ndarray) -> np.ndarray:
+        return np.concatenate([getattr(o, name) for o in outcomes] or [empty])
+
+    none = np.zeros(0, np.int64)
+    frame, rank, class_id = joined("frame", none), joined("rank", none), joined("class_id", none)
+    score, gt_class = joined("score", np.zeros(0)), joined("gt_class", none)
+    true_positive = joined("true_positive", np.zeros((0, len(evaluated)), bool))
+    adjusted = consistent_true_positives(
+        true_positive,
+        evaluated,
+        tracks,
+        sample_ids,
+        frame,
+        rank,
+        class_id,
+        joined("gt_rank", none),
+    )
+    columns = [evaluated.index(t) for t in tracks.thresholds]
+    plain: dict[str, dict[float, float]] = {}
+    consistent: dict[str, dict[float, float]] = {}
+    for class_index in scored:
+        name = ALL_CLASS_NAMES[class_index]
+        mine = np.flatnonzero(class_id == class_index)
+        order = mine[np.lexsort((rank[mine], frame[mine], -score[mine]))]
+        num_gt = int(np.count_nonzero(gt_class == class_index))
+        plain[name], consistent[name] = {}, {}
+        for column, t in zip(columns, tracks.thresholds, strict=True):
+            plain[name][t] = average_precision(true_positive[order, column], num_gt)
+            consistent[name][t] = average_precision(adjusted[order, column], num_gt)
+    return ConsistencyResult(
+        ap=consistent,
+        c_map=mean_ap(consistent, tracks.thresholds),
+        plain_map=mean_ap(plain, tracks.thresholds),
+        thresholds=tracks.thresholds,
+    )
 
 
 def _summarize(
