@@ -4,7 +4,7 @@
                  [--json OUT] [--workers N] [--interval K] [--interval-scope split|scene]
                  [--classes divider,ped_crossing,boundary] [--dims 2|3]
                  [--protocol maptr|streammapnet] [--raster-iou [--raster-min-score S]]
-                 [--by-leakage [--leak-distance M]]
+                 [--by-leakage [--leak-distance M]] [--consistency]
 
 Prints a table (AP per class per threshold, mAP_1, mAP_2) and writes the JSON of DESIGN.md.
 `--protocol` picks the scoring (mapdata/eval/protocols/*.json; default maptr, GT_SPEC's):
@@ -12,7 +12,9 @@ streammapnet resamples to 200 points and takes one mAP over thresholds set by th
 (a ROI it has none for exits 2). `--raster-iou` adds the per-class IoU of the rasterized
 predictions against the cache's masks; `--by-leakage` adds the APs of leaking and
 non-leaking samples (the cache's nearest_train_m below / not below --leak-distance; a cache
-without it exits 2, before the evaluation).
+without it exits 2, before the evaluation). `--consistency` adds MapTracker's C-mAP (the
+predictions' track_id column against the cache's instance_track_id; either missing, or a
+ROI C-mAP has no thresholds for, exits 2 before the evaluation).
 Distances are 3D (x, y, z; the baseline's AV2 3D protocol) when the predictions are 3D and
 the GT cache is (some z != 0), else 2D; one note says which and why; `--dims` overrides
 (`--dims 3` needs 3D predictions); the JSON records the dims used.
@@ -42,14 +44,22 @@ from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import InputError
 from mapdata.eval import evaluate
 from mapdata.eval.ap import EvalResult
-from mapdata.eval.gt import GTSelection, cache_config, read_gt, read_nearest_train
+from mapdata.eval.consistency import cmap_thresholds, scored_tracks
+from mapdata.eval.gt import (
+    GTSelection,
+    GTTracks,
+    cache_config,
+    read_gt,
+    read_gt_tracks,
+    read_nearest_train,
+)
 from mapdata.eval.leakage import (
     DEFAULT_LEAK_DISTANCE_M,
     LeakageParts,
     evaluate_parts,
     split_by_leakage,
 )
-from mapdata.eval.predictions import predictions_dims, read_predictions
+from mapdata.eval.predictions import predictions_dims, read_predictions, read_track_ids
 from mapdata.eval.protocol import PROTOCOLS, ProtocolError, Scoring, load_protocol
 from mapdata.eval.raster_iou import check_per_class_masks, raster_iou
 from mapdata.eval.selection import align_predictions, check_classes, restrict_classes
@@ -157,6 +167,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --by-leakage: a sample leaks when nearest_train_m is below this many "
         "metres (default 5)",
     )
+    parser.add_argument(
+        "--consistency",
+        action="store_true",
+        help="also report MapTracker's consistency-aware C-mAP (needs the predictions' "
+        "track_id column and a cache with instance_track_id)",
+    )
     return parser
 
 
@@ -192,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.gt, interval=args.interval, interval_scope=args.interval_scope
             )
             leakage = split_by_leakage(distances, args.leak_distance, str(args.gt))
+        track_inputs = _track_inputs(args, config.roi) if args.consistency else None
         pred_dims = predictions_dims(args.pred)
         if args.dims == 3 and pred_dims == 2:
             raise InputError(
@@ -201,6 +218,20 @@ def main(argv: list[str] | None = None) -> int:
         dims = _scoring_dims(args.dims, pred_dims, gt)
         aligned = align_predictions(gt, read_predictions(args.pred), str(args.gt), str(args.pred))
         classes = _scored_classes(args.classes, gt.classes, str(args.gt))
+        consistency = None
+        if track_inputs is not None:
+            gt_tracks, pred_ids, thresholds = track_inputs
+            sources = (str(args.gt), str(args.pred))
+            consistency = scored_tracks(
+                gt_tracks.track_ids,
+                gt_tracks.scene,
+                gt.frames,
+                pred_ids,
+                aligned.predictions,
+                classes,
+                thresholds,
+                sources,
+            )
         predictions = aligned.predictions
         if args.classes is None:
             check_classes(predictions, classes, str(args.gt), str(args.pred))
@@ -238,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             pred_source=str(args.pred),
             dims=dims,
             scoring=scoring,
+            consistency=consistency,
         )
         document = result.to_json_dict()
         document.update(_extra_results(args, gt, predictions, classes, dims, scoring, leakage))
@@ -259,6 +291,31 @@ def main(argv: list[str] | None = None) -> int:
         f"{result.summary()}"
     )
     return 0
+
+
+def _track_inputs(
+    args: argparse.Namespace, roi: tuple[float, float, float, float]
+) -> tuple[GTTracks, dict, tuple[float, ...]]:
+    """What --consistency needs, checked before the evaluation: the C-mAP thresholds of the
+    ROI, the predictions' track ids, the cache's (InputError when one is missing)."""
+    try:
+        thresholds = cmap_thresholds(roi)
+    except ValueError as error:
+        raise InputError(args.gt, None, f"--consistency: {error}") from None
+    pred_ids = read_track_ids(args.pred)
+    if pred_ids is None:
+        raise InputError(
+            args.pred, None, "--consistency needs a track_id column (one id per prediction)"
+        )
+    gt_tracks = read_gt_tracks(args.gt, interval=args.interval, interval_scope=args.interval_scope)
+    if gt_tracks is None:
+        raise InputError(
+            args.gt,
+            None,
+            "--consistency needs the cache's instance_track_id, which it lacks: rebuild the "
+            "cache with a mapdata that writes track ids",
+        )
+    return gt_tracks, pred_ids, thresholds
 
 
 def _bad_option_values(args: argparse.Namespace) -> str | None:
@@ -328,6 +385,10 @@ def _print_extras(document: dict) -> None:
                 else ", ".join(f"{k} {v:.4f}" for k, v in scored.items() if k.startswith("mAP"))
             )
             print(f"{part} (nearest_train_m {label} {distance:g} m, {count} samples): {means}")
+    if "C-mAP" in document:
+        record = document["consistency"]
+        over = "/".join(str(t) for t in record["thresholds"])
+        print(f"C-mAP ({over} m): {document['C-mAP']:.4f} (mAP over the same: {record['mAP']:.4f})")
     if "raster_iou" in document:
         cells = ", ".join(f"{name} {iou:.4f}" for name, iou in document["raster_iou"].items())
         print(f"raster IoU: {cells}")

@@ -128,6 +128,25 @@ def check_tracks(
             )
 
 
+def scored_tracks(
+    gt_ids: Mapping[str, np.ndarray],
+    scene: Mapping[str, tuple[str, int]],
+    gt_frames: Mapping[str, tuple[np.ndarray, Sequence[np.ndarray]]],
+    pred_ids: Mapping[str, np.ndarray],
+    predictions: Mapping[str, PredFrame],
+    classes: Sequence[str],
+    thresholds: tuple[float, ...],
+    sources: tuple[str, str],
+) -> Tracks:
+    """The `Tracks` of an evaluation: the ids of `predictions` (all classes, as aligned with
+    the file) kept for the scored `classes`, each frame's ids checked against its GT and
+    predictions (InputError naming the file and the sample)."""
+    gt_counts = {sid: len(lines) for sid, (_, lines) in gt_frames.items()}
+    check_tracks(gt_ids, gt_counts, pred_ids, predictions, *sources)
+    kept = restrict_track_ids(pred_ids, predictions, classes)
+    return Tracks({sid: gt_ids[sid] for sid in gt_frames}, kept, scene, thresholds)
+
+
 def restrict_track_ids(
     pred_ids: Mapping[str, np.ndarray],
     predictions: Mapping[str, PredFrame],

@@ -19,12 +19,23 @@ import pyarrow as pa
 
 from mapdata.cache.manifest import MANIFEST_NAME, Manifest
 from mapdata.cache.reader import MapCache
+from mapdata.cache.schema import COLUMN_NAMES
 from mapdata.errors import InputError
 from mapdata.eval.columns import list_column, nested_lines_column
 from mapdata.eval.evaluator import GTFrame
 from mapdata.types import GTConfig
 
 GT_COLUMNS = ("sample_id", "instance_class", "instance_polyline")
+TRACK_COLUMN = "instance_track_id"  # cache format 3: each instance's map-element id
+
+
+@dataclass(frozen=True)
+class GTTracks:
+    """Per selected sample: its instances' track ids (int64 [N]) and (scene_id,
+    timestamp_ns), what C-mAP walks a scene in time order by."""
+
+    track_ids: dict[str, np.ndarray]
+    scene: dict[str, tuple[str, int]]
 
 
 @dataclass(frozen=True)
@@ -106,3 +117,26 @@ def read_nearest_train(
     table = cache.read_columns(["sample_id", "nearest_train_m"])
     sample_ids = [str(s) for s in table["sample_id"].to_pylist()]
     return dict(zip(sample_ids, table["nearest_train_m"].to_pylist(), strict=True))
+
+
+def read_gt_tracks(
+    cache_dir: str | Path, *, interval: int = 1, interval_scope: str = "split"
+) -> GTTracks | None:
+    """The track ids and scene order of the selected samples; None when the cache has no ids
+    (a cache format without the column, or a row written without them)."""
+    if TRACK_COLUMN not in COLUMN_NAMES:
+        return None
+    columns = ["sample_id", "scene_id", "timestamp_ns", TRACK_COLUMN]
+    cache = MapCache(cache_dir, interval=interval, interval_scope=interval_scope, columns=columns)
+    table = cache.read_columns(columns)
+    if table.column(TRACK_COLUMN).null_count:
+        return None
+    sample_ids = [str(s) for s in table["sample_id"].to_pylist()]
+    starts, ids = list_column(table, TRACK_COLUMN, pa.int64(), str(cache_dir), sample_ids)
+    rows = np.split(ids, starts[1:-1])
+    scenes = table["scene_id"].to_pylist()
+    stamps = table["timestamp_ns"].to_pylist()
+    return GTTracks(
+        {sid: rows[i] for i, sid in enumerate(sample_ids)},
+        {sid: (str(scenes[i]), int(stamps[i])) for i, sid in enumerate(sample_ids)},
+    )

@@ -4,6 +4,8 @@ Parquet, one row per sample: sample_id string; pred_class list<int8>; pred_score
 list<float32>; pred_polyline list<list<fixed_size_list<float32>[D]>> with D = 2 (x, y) or
 D = 3 (x, y, z), in the cache's GT frame, metres, each polyline >= 2 points. The trainer writes
 2D files, `import_maptr_results` 3D ones where the results have z; the evaluator reads both.
+Optional: track_id list<int64>, aligned with pred_class, each prediction's track within its
+scene (a tracking model's; `evaluate_map --consistency` reads it, `read_track_ids`).
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ from mapdata.eval.evaluator import PredFrame
 from mapdata.types import ALL_CLASS_NAMES
 
 POLYLINE_DIMS = (2, 3)
+TRACK_ID = "track_id"
+TRACK_TYPE = pa.list_(pa.int64())
 
 
 def predictions_schema(dims: int = 2) -> pa.Schema:
@@ -48,9 +52,14 @@ PREDICTIONS_SCHEMA = predictions_schema(2)
 
 
 def write_predictions(
-    path: str | Path, predictions: Mapping[str, PredFrame], *, dims: int = 2
+    path: str | Path,
+    predictions: Mapping[str, PredFrame],
+    *,
+    dims: int = 2,
+    track_ids: Mapping[str, np.ndarray] | None = None,
 ) -> None:
     """Write one row per sample, in the mapping's order, atomically (temp name, then rename).
+    `track_ids` (int64 per prediction, for every sample) adds the optional track_id column.
 
     Points keep their first `dims` coordinates (2: x, y; 3: x, y, z, so every polyline then
     needs 3 columns). ValueError for what the reader would refuse, e.g. a value that is not
@@ -94,6 +103,9 @@ def write_predictions(
             counts.append(len(line))
             vertices.append(line[:, :dims])
     row_offsets = _offsets(per_row)
+    columns = {}
+    if track_ids is not None:
+        columns[TRACK_ID] = _track_id_column(sample_ids, track_ids, per_row, row_offsets)
     points = pa.FixedSizeListArray.from_arrays(
         pa.array(np.concatenate([np.zeros((0, dims), np.float32), *vertices]).ravel()), dims
     )
@@ -109,13 +121,60 @@ def write_predictions(
                 pa.array(np.concatenate([np.zeros(0, np.float32), *scores])),
             ),
             "pred_polyline": pa.ListArray.from_arrays(pa.array(row_offsets), lines),
+            **columns,
         },
-        schema=schema,
+        schema=schema if track_ids is None else schema.append(pa.field(TRACK_ID, TRACK_TYPE)),
     )
     path = Path(path)
     partial = path.with_name(path.name + ".partial")
     pq.write_table(table, partial)
     os.replace(partial, path)
+
+
+def _track_id_column(
+    sample_ids: list[str],
+    track_ids: Mapping[str, np.ndarray],
+    per_row: list[int],
+    row_offsets: np.ndarray,
+) -> pa.ListArray:
+    """The track_id column (ValueError for a sample whose ids do not match its predictions)."""
+    values = []
+    for sample_id, count in zip(sample_ids, per_row, strict=True):
+        ids = np.asarray(track_ids.get(sample_id, []))
+        if ids.shape != (count,) or (count and not np.issubdtype(ids.dtype, np.integer)):
+            raise ValueError(
+                f"sample {sample_id!r}: {ids.size} track ids for {count} predictions "
+                "(one integer each)"
+            )
+        values.append(ids.astype(np.int64))
+    flat = np.concatenate([np.zeros(0, np.int64), *values])
+    return pa.ListArray.from_arrays(pa.array(row_offsets), pa.array(flat, pa.int64()))
+
+
+def read_track_ids(path: str | Path) -> dict[str, np.ndarray] | None:
+    """{sample_id: int64 track id per prediction} from the optional track_id column, or None
+    when the file has none; InputError for a null row or a count that differs from the row's
+    predictions."""
+    path = str(path)
+    try:
+        if TRACK_ID not in pq.read_schema(path).names:
+            return None
+        table = pq.read_table(path, columns=["sample_id", "pred_class", TRACK_ID])
+    except (OSError, pa.ArrowInvalid) as error:
+        raise InputError(path, None, f"cannot read predictions Parquet: {error}") from error
+    sample_ids = string_column(table, "sample_id", path)
+    class_start, _ = list_column(table, "pred_class", pa.int64(), path, sample_ids)
+    id_start, ids = list_column(table, TRACK_ID, pa.int64(), path, sample_ids)
+    wrong = np.flatnonzero(np.diff(class_start) != np.diff(id_start))
+    if len(wrong):
+        row = int(wrong[0])
+        raise InputError(
+            path,
+            sample_ids[row],
+            f"{np.diff(id_start)[row]} track ids for {np.diff(class_start)[row]} predictions",
+        )
+    rows = np.split(ids, id_start[1:-1])
+    return {sid: rows[row] for row, sid in enumerate(sample_ids)}
 
 
 def _offsets(counts: list[int]) -> np.ndarray:
