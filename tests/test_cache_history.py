@@ -151,8 +151,9 @@ def distance_to_line(point: np.ndarray, line: np.ndarray) -> float:
 
 def test_static_elements_land_on_the_current_frames_lines(av2_cache: Path) -> None:
     """Every moved point of an earlier frame lies (in 3D) on a line of the same class in the
-    current frame, where both are in view (2 m inside the ROI; the moved points sit on the
-    earlier frame's float32 lines, so a few mm is the tolerance)."""
+    current frame (the line of the same track id when the cache has ids), where both are in
+    view (2 m inside the ROI; the moved points sit on the earlier frame's float32 lines, so a
+    few mm is the tolerance)."""
     dataset = MapDataset(av2_cache, normalize=False, dims=3, history=2, with_mask=False)
     cache = MapCache(av2_cache)
     x_min, y_min, x_max, y_max = CONFIG.roi
@@ -164,13 +165,14 @@ def test_static_elements_land_on_the_current_frames_lines(av2_cache: Path) -> No
         for j in range(2):
             for n in np.flatnonzero(batch["history_instance_valid"][0, j].numpy()):
                 class_id = int(batch["history_classes"][0, j, n])
+                same = current.instance_class == class_id
+                if "history_track_id" in batch:  # the same element: the same id
+                    same &= current.instance_track_id == int(batch["history_track_id"][0, j, n])
                 lines = [
-                    line.astype(np.float64)
-                    for line, c in zip(
-                        current.instance_polyline, current.instance_class, strict=True
-                    )
-                    if c == class_id
+                    current.instance_polyline[i].astype(np.float64) for i in np.flatnonzero(same)
                 ]
+                if not lines:  # the element left the view
+                    continue
                 for point in batch["history_points"][0, j, n].numpy().astype(np.float64):
                     x, y = point[:2]
                     if not (x_min + 2 < x < x_max - 2 and y_min + 2 < y < y_max - 2):
@@ -225,8 +227,12 @@ def test_history_follows_the_interval_selection(av2_cache: Path) -> None:
     assert reader.previous[:, 0].tolist() == [-1, *range(len(dataset) - 1)]
 
 
-def test_without_track_ids_the_id_keys_are_absent(av2_cache: Path) -> None:
-    dataset = MapDataset(av2_cache, history=1, with_mask=False)
+def test_without_track_ids_the_id_keys_are_absent(tmp_path: Path) -> None:
+    made = synthetic_samples(4, CONFIG, samples_per_scene=2, counts=(1, 1, 1), with_mask=False)
+    cache = write_cache(
+        tmp_path / "c", [replace(s, instance_track_id=None) for s in made], "synthetic"
+    )
+    dataset = MapDataset(cache, history=1, with_mask=False)
     assert dataset.history is not None and not dataset.history.has_track_ids
     assert "history_track_id" not in batch_of(dataset, [1])
 
@@ -245,7 +251,9 @@ def test_track_ids_come_along(tmp_path: Path) -> None:
         replace(s, instance_track_id=np.arange(s.num_instances, dtype=np.int64) + 10 * i)
         for i, s in enumerate(samples)
     ]
-    dataset = MapDataset(write_cache(tmp_path / "c", with_ids), history=1, with_mask=False)
+    dataset = MapDataset(
+        write_cache(tmp_path / "c", with_ids, "synthetic"), history=1, with_mask=False
+    )
     assert dataset.history is not None and dataset.history.has_track_ids
     batch = batch_of(dataset, [1, 3])
     assert batch["history_track_id"][0, 0, :4].tolist() == [0, 1, 2, 3]
