@@ -171,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--consistency",
         action="store_true",
         help="also report MapTracker's consistency-aware C-mAP (needs the predictions' "
-        "track_id column and a cache with instance_track_id)",
+        "track_id column and a cache with instance_track_id; default: off)",
     )
     return parser
 

@@ -16,15 +16,15 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mapdata.errors import InputError
 from mapdata.types import ALL_CLASS_NAMES
 
-if TYPE_CHECKING:
-    from mapdata.eval.evaluator import PredFrame
+# (classes, scores, polylines) of a predicted frame: `mapdata.eval.evaluator.PredFrame`, which
+# imports this module.
+PredFrame = tuple[np.ndarray, np.ndarray, Sequence[np.ndarray]]
 
 # x extent of the ROI (metres) -> C-mAP thresholds (metres), as calculate_cmap.py sets them.
 CMAP_THRESHOLDS: dict[float, tuple[float, ...]] = {
