@@ -1,10 +1,10 @@
 """The GT frame of a sample as a 4 × 4 transform from the global (city) frame.
 
-What the converters build the GT in, in one place for the readers that move GT between frames
-(`mapdata.cache.history`): AV2 moves every map vertex with the full SE(3) inverse of
-city_from_ego (docs/av2.md), so its GT frame is the ego frame itself; nuScenes (and any other
-dataset) draws its 2D map in the yaw-only `Frame` of the ego, or of the lidar with x along the
-lidar's y axis when `origin="lidar"` (docs/core.md, "Frame"), z untouched.
+For the readers that move GT between frames (`mapdata.cache.history`). Which kind of frame a
+dataset's converter builds its GT in is its profile's `gt_pose`: "se3" (AV2 moves every map
+vertex with the full SE(3) inverse of city_from_ego, docs/av2.md, so its GT frame is the ego
+frame itself) or "yaw" (nuScenes draws its 2D map in the yaw-only `Frame` of the ego, or of
+the lidar with x along the lidar's y axis when `origin="lidar"`, docs/core.md, z untouched).
 """
 
 from __future__ import annotations
@@ -15,20 +15,22 @@ import numpy as np
 
 from mapdata.geometry import Frame
 
-# Datasets whose GT frame is the full SE(3) ego frame (the AV2 converter's `ego_from_city`).
-FULL_POSE_DATASETS = frozenset({"av2"})
+GT_POSES = ("se3", "yaw")
 
 
 def gt_from_global(
-    ego2global: np.ndarray, lidar2ego: np.ndarray, *, dataset: str, origin: str
+    ego2global: np.ndarray, lidar2ego: np.ndarray, *, gt_pose: str, origin: str
 ) -> np.ndarray:
-    """float64 [4, 4] taking global coordinates into the sample's GT frame (a manifest's
-    `dataset` and its config's `origin`; ValueError for an AV2 cache not in the ego frame)."""
+    """float64 [4, 4] taking global coordinates into the sample's GT frame (`gt_pose` from the
+    dataset's profile, `origin` from the cache's config; ValueError for an "se3" frame with
+    origin lidar, which no converter builds)."""
+    if gt_pose not in GT_POSES:
+        raise ValueError(f"gt_pose must be one of {GT_POSES}, got {gt_pose!r}")
     pose = np.asarray(ego2global, np.float64).reshape(4, 4)
     inverse = np.eye(4)
-    if dataset in FULL_POSE_DATASETS:
+    if gt_pose == "se3":
         if origin != "ego":
-            raise ValueError(f"{dataset} GT is built in the ego frame, not origin={origin!r}")
+            raise ValueError(f"an se3 GT frame is the ego frame, not origin={origin!r}")
         rotation_t = pose[:3, :3].T
         inverse[:3, :3] = rotation_t
         inverse[:3, 3] = -rotation_t @ pose[:3, 3]

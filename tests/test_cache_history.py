@@ -56,7 +56,7 @@ def lidar_mounts(draw: st.DrawFn) -> np.ndarray:
     return mount
 
 
-GT_FRAMES = [("av2", "ego"), ("nuscenes", "ego"), ("nuscenes", "lidar")]
+GT_FRAMES = [("se3", "ego"), ("yaw", "ego"), ("yaw", "lidar")]
 
 
 @settings(max_examples=200, deadline=None)
@@ -70,9 +70,9 @@ GT_FRAMES = [("av2", "ego"), ("nuscenes", "ego"), ("nuscenes", "lidar")]
 def test_moving_to_the_next_frame_and_back_is_identity(
     which: tuple[str, str], first: np.ndarray, second: np.ndarray, mount: np.ndarray, seed: int
 ) -> None:
-    dataset, origin = which
-    previous = gt_from_global(first, mount, dataset=dataset, origin=origin)
-    current = gt_from_global(second, mount, dataset=dataset, origin=origin)
+    gt_pose, origin = which
+    previous = gt_from_global(first, mount, gt_pose=gt_pose, origin=origin)
+    current = gt_from_global(second, mount, gt_pose=gt_pose, origin=origin)
     points = np.random.default_rng(seed).uniform(-60, 60, (40, 3))
     forward = current_from_previous(current, previous)
     back = current_from_previous(previous, current)
@@ -90,7 +90,7 @@ def test_yaw_only_gt_frame_is_the_converters_frame(
 ) -> None:
     """nuScenes draws its 2D map in `Frame.from_pose` (docs/core.md): the same xy, z kept."""
     world = np.random.default_rng(0).uniform(-3000, 3000, (30, 3))
-    moved = move_points(world, gt_from_global(pose, mount, dataset="nuscenes", origin=origin))
+    moved = move_points(world, gt_from_global(pose, mount, gt_pose="yaw", origin=origin))
     frame = Frame.from_pose(pose, origin, mount)
     assert np.abs(moved[:, :2] - frame.to_frame_xy(world)).max() < 1e-9
     assert np.array_equal(moved[:, 2], world[:, 2])
@@ -101,10 +101,10 @@ def test_av2_gt_frame_is_the_full_ego_inverse() -> None:
     pose[:3, :3] = rotation(0.7, 0.05, -0.03)
     pose[:3, 3] = [100.0, -40.0, 12.0]
     world = move_points(np.array([[1.0, 2.0, 3.0]]), pose)
-    ego = move_points(world, gt_from_global(pose, np.eye(4), dataset="av2", origin="ego"))
+    ego = move_points(world, gt_from_global(pose, np.eye(4), gt_pose="se3", origin="ego"))
     assert np.abs(ego - [[1.0, 2.0, 3.0]]).max() < 1e-12
     with pytest.raises(ValueError, match="ego frame"):
-        gt_from_global(pose, np.eye(4), dataset="av2", origin="lidar")
+        gt_from_global(pose, np.eye(4), gt_pose="se3", origin="lidar")
 
 
 def test_previous_positions_by_scene_and_time() -> None:

@@ -4,7 +4,8 @@ For every sample of a dataset, its k previous frames are the k frames before it 
 scene among the dataset's frames (after the `interval` selection), by timestamp. Their
 instances (vertices and fixed-number points) are moved into the current sample's GT frame
 with current_from_previous = gt_from_global(current) · gt_from_global(previous)⁻¹
-(`mapdata.gt_frame`: AV2's full SE(3) ego frame, nuScenes' yaw-only ego or lidar frame), in
+(`mapdata.gt_frame` with the dataset profile's `gt_pose`: AV2's full SE(3) ego frame,
+nuScenes' yaw-only ego or lidar frame; a dataset without a profile: yaw-only), in
 float64 and without clipping (a moved point may lie outside the ROI). Frames before the
 scene's start are invalid: no instances, identity pose. Track ids come along when every row of
 the cache has them (cache format 3, `instance_track_id`).
@@ -27,6 +28,7 @@ from mapdata.cache.batch import SampleBatch
 from mapdata.cache.reader import MapCache
 from mapdata.cache.schema import COLUMN_NAMES
 from mapdata.cache.sequence import scene_runs
+from mapdata.converters.registry import find_profile
 from mapdata.gt_frame import current_from_previous, gt_from_global
 from mapdata.types import GTConfig
 
@@ -75,7 +77,8 @@ class HistoryReader:
             raise ValueError(f"history must be an int >= 1, got {k!r}")
         self.cache = cache
         self.k = k
-        dataset = str(cache.manifest["dataset"])
+        profile = find_profile(str(cache.manifest["dataset"]))
+        gt_pose = "yaw" if profile is None else profile.gt_pose
         table = cache.read_columns(["ego2global", "lidar2ego"])
         poses = [
             column_array(table, name).flatten().to_numpy().reshape(-1, 4, 4)
@@ -84,7 +87,7 @@ class HistoryReader:
         origin = cache.config.origin
         self.gt_from_global = np.array(
             [
-                gt_from_global(e, lidar, dataset=dataset, origin=origin)
+                gt_from_global(e, lidar, gt_pose=gt_pose, origin=origin)
                 for e, lidar in zip(*poses, strict=True)
             ]
         ).reshape(-1, 4, 4)

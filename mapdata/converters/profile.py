@@ -18,6 +18,10 @@ import numpy as np
 # MapTR's axes relative to ours (x forward, y left): "right_forward" is nuScenes' (x right,
 # y forward) = (-y, x); "forward_left" keeps ours.
 MapTRAxes = Literal["right_forward", "forward_left"]
+# How a sample's GT frame sits in the global frame: "se3" is the ego frame itself (every vertex
+# moved with the full SE(3) inverse of global_from_ego: AV2); "yaw" the yaw-only `Frame` of the
+# config's origin, z untouched (nuScenes' 2D maps). `mapdata.gt_frame` builds the transform.
+GTPose = Literal["se3", "yaw"]
 
 
 @dataclass(frozen=True)
@@ -30,7 +34,8 @@ class DatasetProfile:
     sees the images in); `eval_interval` the protocol's frame selection (every Nth frame of the
     split sorted by timestamp; 1 is every frame) and `eval_protocol` its wording;
     `sample_id_format` how a sample id is made and `maptr_token_separator` what joins the id's
-    two parts in the baseline's sample token (None: the token is the sample id itself).
+    two parts in the baseline's sample token (None: the token is the sample id itself);
+    `gt_pose` how the GT frame sits in the global frame (`GTPose`).
     """
 
     name: str
@@ -42,6 +47,7 @@ class DatasetProfile:
     eval_protocol: str
     sample_id_format: str
     maptr_token_separator: str | None = None
+    gt_pose: GTPose = "yaw"
 
     def to_maptr_axes(self, xy: np.ndarray) -> np.ndarray:
         """[..., >= 2] points of our GT frame -> [..., 2] in MapTR's axes (a new array)."""

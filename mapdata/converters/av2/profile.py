@@ -24,4 +24,5 @@ PROFILE = DatasetProfile(
     eval_protocol="every 4th frame of the split sorted by time",
     sample_id_format="{log_id}/{timestamp_ns}",
     maptr_token_separator="_",
+    gt_pose="se3",
 )
