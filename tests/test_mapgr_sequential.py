@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
+import numpy as np
 import pytest
 
 from mapdata import SequenceSampler
@@ -43,3 +45,15 @@ def test_steps_read_the_sequence_sampler_stream(mapgr_cache: Path, tiny_run: Any
 def test_sequential_training_runs(mapgr_cache: Path, tmp_path: Path, tiny_run: Any) -> None:
     result = train(tiny_run(mapgr_cache, tmp_path / "run", sequential=2, steps=3))
     assert result.steps == 3
+
+
+def test_no_rank_trains_on_an_empty_batch(mapgr_cache: Path, tiny_run: Any) -> None:
+    """5 frames, 2 ranks of batch 2: the last step has one frame, on rank 0 only."""
+    index = SimpleNamespace(scene_ids=["a"] * 3 + ["b"] * 2, timestamps_ns=np.arange(5))
+    data = SimpleNamespace(dataset=index)
+    config = tiny_run(mapgr_cache, "unused", sequential=2, batch_size=2)
+    last = [SequenceSampler(index, 2, 2, True, config.seed, r, 2).indices(1) for r in (0, 1)]
+    assert sorted(len(b) for b in last) == [0, 1]
+    for rank in (0, 1):
+        stream = _step_sampler(config, data, rank, 2)  # type: ignore[arg-type]
+        assert all(stream(step) for step in range(6))

@@ -372,12 +372,14 @@ def _step_sampler(
 ) -> Callable[[int], list[int]]:
     """The indices each step reads: shuffled frames (`StepSampler`) or, with
     `config.sequential`, scene-sequential segments of that length (`SequenceSampler`, its
-    epochs end to end; the single-frame model ignores the segment starts)."""
+    epochs end to end; the single-frame model ignores the segment starts). A rank whose batch
+    at an epoch's last step is empty (frames mod (batch × world size) < world size) reads the
+    next step's instead, so that every DDP rank trains every step."""
     if config.sequential:
         sequence = SequenceSampler(
             data.dataset, config.batch_size, config.sequential, True, config.seed, rank, world_size
         )
-        return sequence.at_step
+        return lambda step: sequence.at_step(step) or sequence.at_step(step + 1)
     return StepSampler(len(data), config.batch_size, config.seed, rank, world_size).indices
 
 
