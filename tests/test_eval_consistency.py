@@ -155,3 +155,12 @@ def test_thresholds_follow_the_roi() -> None:
     assert cmap_thresholds((-50.0, -25.0, 50.0, 25.0)) == (1.0, 1.5, 2.0)
     with pytest.raises(ValueError, match="60 m or 100 m"):
         cmap_thresholds((-40.0, -15.0, 40.0, 15.0))
+
+
+def test_misaligned_track_ids_are_refused() -> None:
+    case = scenario(1, switch=0.1)
+    first = next(sid for sid, ids in case["pred_ids"].items() if len(ids))
+    short = {**case["pred_ids"], first: case["pred_ids"][first][:-1]}
+    tracks = Tracks(case["gt_ids"], short, case["scene_of"], (0.5, 1.0, 1.5))
+    with pytest.raises(ValueError, match=f"sample {first}: .* track ids for"):
+        evaluate(case["gt"], case["pred"], (0.5,), scoring=SCORING, consistency=tracks)

@@ -68,17 +68,28 @@ def consistent_true_positives(
 ) -> np.ndarray:
     """The TP flags [M, len(thresholds)] with the consistency rule applied, for predictions
     given by frame (index into `sample_ids`), position in the frame, class and the frame-local
-    index of the GT they matched (their nearest GT)."""
+    index of the GT they matched (their nearest GT). ValueError naming the sample when its
+    track ids do not cover its predictions or its matched GT."""
     adjusted = true_positive.copy()
     if not len(frame):
         return adjusted
     scene_code, stamp = _scene_order(tracks, sample_ids)
-    pred_id = np.concatenate([_ids(tracks.pred, sample_ids[f]) for f in np.unique(frame)])
+    frames, counts = np.unique(frame, return_counts=True)
+    pred_ids = [_ids(tracks.pred, sample_ids[f]) for f in frames.tolist()]
+    for f, count, ids in zip(frames.tolist(), counts.tolist(), pred_ids, strict=True):
+        if len(ids) != count:
+            raise ValueError(
+                f"sample {sample_ids[f]}: {len(ids)} track ids for {count} predictions"
+            )
+    pred_id = np.concatenate(pred_ids)
     gt_id = np.full(len(frame), -1, np.int64)
     matched = np.flatnonzero(gt_rank >= 0)
     for f in np.unique(frame[matched]).tolist():
         rows = matched[frame[matched] == f]
-        gt_id[rows] = _ids(tracks.gt, sample_ids[f])[gt_rank[rows]]
+        ids = _ids(tracks.gt, sample_ids[f])
+        if int(gt_rank[rows].max()) >= len(ids):
+            raise ValueError(f"sample {sample_ids[f]}: {len(ids)} GT track ids, too few")
+        gt_id[rows] = ids[gt_rank[rows]]
     # Predictions arrive frame by frame in `sample_ids` order, each frame's in file order.
     order = np.lexsort((rank, frame, stamp[frame], scene_code[frame]))
     wanted = set(tracks.thresholds)
