@@ -25,7 +25,7 @@ import torch
 
 from mapdata.cache.arrow import column_array, list_offsets
 from mapdata.cache.batch import SampleBatch
-from mapdata.cache.reader import MapCache
+from mapdata.cache.reader import BATCH_COLUMNS, MapCache
 from mapdata.cache.schema import COLUMN_NAMES
 from mapdata.cache.sequence import scene_runs
 from mapdata.converters.registry import find_profile
@@ -75,7 +75,14 @@ class HistoryReader:
     def __init__(self, cache: MapCache, k: int) -> None:
         if isinstance(k, bool) or not isinstance(k, int) or k < 1:
             raise ValueError(f"history must be an int >= 1, got {k!r}")
-        self.cache = cache
+        # The previous frames' instances without their masks (the dataset's reader may read
+        # them); the same frame selection.
+        self.cache = MapCache(
+            cache.path,
+            interval=cache.interval,
+            interval_scope=cache.interval_scope,
+            columns=list(BATCH_COLUMNS),
+        )
         self.k = k
         profile = find_profile(str(cache.manifest["dataset"]))
         gt_pose = "yaw" if profile is None else profile.gt_pose
