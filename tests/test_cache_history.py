@@ -267,3 +267,17 @@ def test_reader_of_a_cache_opened_with_an_interval(av2_cache: Path) -> None:
     history = reader.read([1])
     assert history.valid.tolist() == [[True]]
     assert history.instance_start[-1] == cache[0].num_instances
+
+
+def test_the_current_frames_are_those_of_a_plain_dataset(av2_cache: Path) -> None:
+    """The batch and its previous frames come from one read; the batch part is unchanged."""
+    plain = MapDataset(av2_cache)
+    with_history = MapDataset(av2_cache, history=2)
+    indices = [4, 0, 3, 3, 1]
+    expected = batch_of(plain, indices)
+    got = batch_of(with_history, indices)
+    for key, value in expected.items():
+        if torch.is_tensor(value):
+            assert torch.equal(got[key], value), key
+        else:
+            assert got[key] == value, key

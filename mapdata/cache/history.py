@@ -11,8 +11,8 @@ scene's start are invalid: no instances, identity pose. Track ids come along whe
 the cache has them (cache format 3, `instance_track_id`).
 
 Poses (and track ids) of every frame are read once when the dataset opens (a 4 × 4 per frame,
-an int64 per instance); the previous frames' instances are read per batch with the cache's
-batch reader.
+an int64 per instance); a batch and its previous frames are read in one call of the cache's
+batch reader (a previous frame mostly sits in its sample's row group).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import torch
 
 from mapdata.cache.arrow import column_array, list_offsets
 from mapdata.cache.batch import SampleBatch
-from mapdata.cache.reader import BATCH_COLUMNS, MapCache
+from mapdata.cache.reader import MapCache
 from mapdata.cache.schema import COLUMN_NAMES
 from mapdata.cache.sequence import scene_runs
 from mapdata.converters.registry import find_profile
@@ -75,14 +75,7 @@ class HistoryReader:
     def __init__(self, cache: MapCache, k: int) -> None:
         if isinstance(k, bool) or not isinstance(k, int) or k < 1:
             raise ValueError(f"history must be an int >= 1, got {k!r}")
-        # The previous frames' instances without their masks (the dataset's reader may read
-        # them); the same frame selection.
-        self.cache = MapCache(
-            cache.path,
-            interval=cache.interval,
-            interval_scope=cache.interval_scope,
-            columns=list(BATCH_COLUMNS),
-        )
+        self.cache = cache
         self.k = k
         profile = find_profile(str(cache.manifest["dataset"]))
         gt_pose = "yaw" if profile is None else profile.gt_pose
@@ -119,6 +112,11 @@ class HistoryReader:
 
     def read(self, indices: Any) -> HistoryBatch:
         """The previous frames of the samples at these dataset positions."""
+        return self.read_with_current(indices)[1]
+
+    def read_with_current(self, indices: Any) -> tuple[SampleBatch, HistoryBatch]:
+        """The samples at these dataset positions (`MapCache.read_batch`) and their previous
+        frames, read in one call: a previous frame mostly sits in its sample's row group."""
         positions = np.asarray(indices, np.int64).reshape(-1)
         positions = np.where(positions < 0, positions + len(self.cache), positions)
         previous = self.previous[positions]  # [B, k]
@@ -129,13 +127,15 @@ class HistoryReader:
             np.broadcast_to(current, poses.shape)[valid], self.gt_from_global[previous[valid]]
         )
         earlier = previous[valid]
-        frames = self.cache.read_batch(earlier)
+        current_batch, frames = _split(
+            self.cache.read_batch(np.concatenate([positions, earlier])), len(positions)
+        )
         counts = np.zeros(previous.size, np.int64)
         counts[np.flatnonzero(valid.ravel())] = frames.instance_counts
         instance_start = np.concatenate(([0], np.cumsum(counts)))
         slot_pose = poses.reshape(-1, 4, 4)[np.repeat(np.arange(previous.size), counts)]
         vertex_pose = np.repeat(slot_pose, np.diff(frames.vertex_start), axis=0)
-        return HistoryBatch(
+        return current_batch, HistoryBatch(
             valid=valid,
             current_from_previous=poses,
             instance_start=instance_start,
@@ -147,6 +147,34 @@ class HistoryReader:
             track_id=self.track_ids(earlier),
             current_track_id=self.track_ids(positions),
         )
+
+
+def _split(batch: SampleBatch, count: int) -> tuple[SampleBatch, SampleBatch]:
+    """The first `count` samples of a batch and the rest, as two batches."""
+    cut = int(batch.instance_start[count])
+    vertex_cut = int(batch.vertex_start[cut])
+    masks = batch.masks
+    head = SampleBatch(
+        sample_ids=batch.sample_ids[:count],
+        instance_start=batch.instance_start[: count + 1],
+        instance_class=batch.instance_class[:cut],
+        instance_closed=batch.instance_closed[:cut],
+        vertex_start=batch.vertex_start[: cut + 1],
+        vertices=batch.vertices[:vertex_cut],
+        points=batch.points[:cut],
+        masks=None if masks is None else masks[:count],
+    )
+    tail = SampleBatch(
+        sample_ids=batch.sample_ids[count:],
+        instance_start=batch.instance_start[count:] - cut,
+        instance_class=batch.instance_class[cut:],
+        instance_closed=batch.instance_closed[cut:],
+        vertex_start=batch.vertex_start[cut:] - vertex_cut,
+        vertices=batch.vertices[vertex_cut:],
+        points=batch.points[cut:],
+        masks=None if masks is None else masks[count:],
+    )
+    return head, tail
 
 
 def _move_each(points: np.ndarray, transforms: np.ndarray) -> np.ndarray:

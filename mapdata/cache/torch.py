@@ -183,8 +183,9 @@ class MapDataset(Dataset):
         """A whole batch at once, flat (the DataLoader calls this instead of `__getitem__`
         per index when it exists, and hands the result to `collate`); with `history`, the
         batch and its previous frames."""
-        batch = self.cache.read_batch(indices)
-        return batch if self.history is None else (batch, self.history.read(indices))
+        if self.history is not None:
+            return self.history.read_with_current(indices)
+        return self.cache.read_batch(indices)
 
     def collate(
         self, samples: SampleBatch | tuple[SampleBatch, HistoryBatch] | Sequence[MapSample]
