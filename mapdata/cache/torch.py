@@ -17,6 +17,7 @@ import torch
 from torch.utils.data import Dataset
 
 from mapdata.cache.batch import SampleBatch
+from mapdata.cache.history import HistoryBatch, HistoryReader, collate_history
 from mapdata.cache.reader import MapCache
 from mapdata.permute import RingRotations, fill_orderings, ring_rotations
 from mapdata.resample import ArcTable
@@ -173,6 +174,9 @@ class MapDataset(Dataset):
     With `cameras` (a `CameraConfig`), every sample also carries its camera images and
     matrices (`mapdata.cameras`, docs/cameras.md): `dataset[i]` is a `CameraSample`, a batch a
     `BatchWithCameras`, and `collate` adds their keys (`camera_tensors`).
+    `history=k` adds each sample's k previous frames of its scene, moved into its GT frame
+    (`mapdata.cache.history`): `__getitems__` then pairs its batch with a HistoryBatch and
+    `collate` the "history_*" keys of `collate_history`.
     """
 
     def __init__(
@@ -186,6 +190,7 @@ class MapDataset(Dataset):
         ordering: str = "maptr_v2",
         with_mask: bool = True,
         cameras: CameraConfig | None = None,
+        history: int = 0,
     ) -> None:
         if ordering not in ORDERINGS:
             raise ValueError(f"ordering must be one of {ORDERINGS}, got {ordering!r}")
@@ -210,6 +215,8 @@ class MapDataset(Dataset):
                 path, cameras, interval=interval, interval_scope=interval_scope
             )
 
+        self.history = HistoryReader(self.cache, history) if history else None
+
     def set_epoch(self, epoch: int) -> None:
         """Another draw of the colour jitter per epoch (no-op without cameras)."""
         if self.cameras is not None:
@@ -224,21 +231,38 @@ class MapDataset(Dataset):
             return sample
         return CameraSample(sample, self.cameras.sample(index))
 
-    def __getitems__(self, indices: Sequence[int]) -> SampleBatch | BatchWithCameras:
+    def __getitems__(
+        self, indices: Sequence[int]
+    ) -> SampleBatch | BatchWithCameras | tuple[SampleBatch | BatchWithCameras, HistoryBatch]:
         """A whole batch at once, flat (the DataLoader calls this instead of `__getitem__`
-        per index when it exists, and hands the result to `collate`)."""
-        batch = self.cache.read_batch(indices)
-        if self.cameras is None:
-            return batch
-        return BatchWithCameras(batch, self.cameras.batch(indices))
+        per index when it exists, and hands the result to `collate`); with `cameras` wrapped
+        with their inputs, with `history` paired with the previous frames."""
+        if self.history is not None:
+            batch, history = self.history.read_with_current(indices)
+        else:
+            batch, history = self.cache.read_batch(indices), None
+        current: SampleBatch | BatchWithCameras = batch
+        if self.cameras is not None:
+            current = BatchWithCameras(batch, self.cameras.batch(indices))
+        return current if history is None else (current, history)
 
     def collate(
         self,
-        samples: SampleBatch | BatchWithCameras | Sequence[MapSample] | Sequence[CameraSample],
+        samples: SampleBatch
+        | BatchWithCameras
+        | tuple[SampleBatch | BatchWithCameras, HistoryBatch]
+        | Sequence[MapSample]
+        | Sequence[CameraSample],
     ) -> dict[str, Any]:
-        """`collate_batch` with this dataset's config and options (picklable); accepts a
-        SampleBatch or BatchWithCameras (`__getitems__`) or a list of MapSamples or
-        CameraSamples (`__getitem__`); camera keys are added when the samples carry them."""
+        """`collate_batch` with this dataset's config and options (picklable); accepts what
+        `__getitems__` gives (a SampleBatch, a BatchWithCameras, either paired with its
+        HistoryBatch) or a list of MapSamples or CameraSamples (`__getitem__`, no history);
+        camera and history keys are added when the batch carries them."""
+        if isinstance(samples, tuple):
+            current, history = samples
+            batch = current.batch if isinstance(current, BatchWithCameras) else current
+            options = {"normalize": self.normalize, "dims": self.dims}
+            return self.collate(current) | collate_history(history, batch, self.config, **options)
         cameras = None
         if isinstance(samples, BatchWithCameras):
             samples, cameras = samples.batch, samples.cameras

@@ -51,6 +51,7 @@ class TrainConfig:
     min_lr_ratio: float = 1e-3
     grad_clip: float = 35.0
     seed: int = 0
+    sequential: int = 0  # segment length of scene-sequential batches; 0: shuffled frames
     val_every: int = 0
     checkpoint_every: int = 0
     log_every: int = 10
@@ -75,6 +76,7 @@ class TrainConfig:
             "checkpoint_every": 0,
             "threads": 0,
             "stop_at": 0,
+            "sequential": 0,
         }
         for name, minimum in at_least.items():
             if getattr(self, name) < minimum:

@@ -22,6 +22,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from mapdata.cache.sequence import SequenceSampler
 from mapdata.errors import InputError
 from mapdata.eval.frame_protocol import protocol_interval
 from mapdata.mapgr.bev import DEGRADED_MASK_KEY
@@ -259,9 +260,7 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
             write_json(out / METRICS_NAME, metrics)
         barrier(context)
 
-    sampler = StepSampler(
-        len(train_data), config.batch_size, config.seed, context.rank, context.world_size
-    )
+    sampler = _step_sampler(config, train_data, context.rank, context.world_size)
     metres = _metres_per_unit(train_data.roi)
     end_step = config.stop_at if 0 < config.stop_at < config.steps else config.steps
     max_norm = config.grad_clip if config.grad_clip > 0 else math.inf
@@ -285,7 +284,7 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
                 interrupts.check()
                 progress.in_step = True
                 started = time.perf_counter()
-                batch = batch_to_device(train_data.batch(sampler.indices(step)), device)
+                batch = batch_to_device(train_data.batch(sampler(step)), device)
                 generator = _generator(config.seed, _TRAIN_STREAM, step, context.rank)
                 batch = add_degraded_mask(batch, train_data.roi, config.degrade, generator)
                 with autocast(config.amp, device):
@@ -366,6 +365,22 @@ def _open_validation(config: TrainConfig) -> CacheData | None:
     if interval is None:
         interval = protocol_interval(CacheData(config.val_data).dataset_name)
     return CacheData(config.val_data, interval, config.val_interval_scope, config.ordering)
+
+
+def _step_sampler(
+    config: TrainConfig, data: CacheData, rank: int, world_size: int
+) -> Callable[[int], list[int]]:
+    """The indices each step reads: shuffled frames (`StepSampler`) or, with
+    `config.sequential`, scene-sequential segments of that length (`SequenceSampler`, its
+    epochs end to end; the single-frame model ignores the segment starts). A rank whose batch
+    at an epoch's last step is empty (frames mod (batch × world size) < world size) reads the
+    next step's instead, so that every DDP rank trains every step."""
+    if config.sequential:
+        sequence = SequenceSampler(
+            data.dataset, config.batch_size, config.sequential, True, config.seed, rank, world_size
+        )
+        return lambda step: sequence.at_step(step) or sequence.at_step(step + 1)
+    return StepSampler(len(data), config.batch_size, config.seed, rank, world_size).indices
 
 
 def _checkpoint_state(
