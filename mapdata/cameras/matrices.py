@@ -2,8 +2,8 @@
 
 The GT frame is the origin sensor's frame in the cache's GT axes (x forward, y left, z up):
 the ego frame (`origin="ego"`), or the lidar's (`origin="lidar"`, nuScenes' LIDAR_TOP, whose
-axes are x right, y forward: (x_lidar, y_lidar) = (-y_gt, x_gt), docs/gt_rules.md). A point p of the GT
-frame lands in camera k at
+axes are x right, y forward: (x_lidar, y_lidar) = (-y_gt, x_gt), docs/gt_rules.md). A point p
+of the GT frame lands in camera k at
 
     ego2img_k @ p = K'_k · cam_from_ego_k · ego(t_k)_from_global · global_from_ego(t) · ego_from_gt
 
