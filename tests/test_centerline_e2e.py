@@ -57,7 +57,8 @@ def test_four_class_cache_prepare_train_evaluate_show(
     predictions = run / metrics["val"][-1]["predictions"]
 
     result = tmp_path / "ap.json"
-    gt_pred = ["--gt", str(cache), "--pred", str(predictions)]
+    # Every frame (AV2's default is its protocol's every 4th): all 8 are scored.
+    gt_pred = ["--gt", str(cache), "--pred", str(predictions), "--interval", "1"]
     assert evaluate_map([*gt_pred, "--json", str(result)]) == 0
     ap = json.loads(result.read_text())
     assert list(ap["ap"]) == list(ALL_CLASS_NAMES) and ap["num_samples"] == 8

@@ -52,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--tracks",
         metavar="FILE.pkl",
         help="also write MapTracker's GT track file (*_gt_tracks.pkl) of the same samples "
-        "from the cache's track ids (docs/tracks.md)",
+        "from the cache's track ids (docs/tracks.md) (default: none)",
     )
     parser.add_argument(
         "--no-progress", action="store_true", help="no progress bar (default: shown on stderr)"
