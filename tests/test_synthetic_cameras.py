@@ -423,7 +423,7 @@ def test_the_demo_writes_rendered_cameras(
 
     monkeypatch.setattr(demo, "write_nuscenes", small_nuscenes)
     monkeypatch.setattr(demo, "write_av2_split", small_av2)
-    demo._write_datasets(tmp_path, seed=0)
+    demo.write_datasets(demo.DemoRun(tmp_path, steps=1, workers=1, seed=0, threads=1))
     assert seen == {
         "nuscenes": nuscenes_images.DEFAULT_IMAGES,
         "av2": [av2_images.DEFAULT_IMAGES] * 2,

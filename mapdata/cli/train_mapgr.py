@@ -106,7 +106,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="SEGMENT_LENGTH",
         help="scene-sequential batches: each batch slot walks a scene forward in segments of "
         f"this many frames (mapdata.SequenceSampler; {SEQUENTIAL_SEGMENT_LENGTH} when given "
-        "without a number); default: shuffled frames",
+        "without a number) (default: shuffled frames)",
     )
     add(
         "--val-every",
