@@ -17,7 +17,7 @@ from typing import Any
 
 from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import MapDataError
-from mapdata.mapgr.config import ModelConfig
+from mapdata.mapgr.config import INPUTS, ModelConfig
 from mapdata.mapgr.data import PROTOCOL_INTERVALS
 from mapdata.mapgr.degrade import DegradeConfig
 from mapdata.mapgr.presets import PRESETS, Preset
@@ -34,7 +34,7 @@ from mapdata.types import ORDERINGS
 DEFAULT_PRESET = "paper"
 INTERRUPTED = 130  # the shell's exit status of a Ctrl-C
 # Options whose default comes from --preset: (flag's dest, where the preset keeps it).
-_SCHEDULE = ("steps", "batch_size", "lr", "warmup_steps")
+_SCHEDULE = ("steps", "batch_size", "lr", "warmup_steps", "image_scale")
 _MODEL = ("embed_dims", "num_queries", "num_layers", "global_layers", "grl_hidden")
 
 
@@ -138,6 +138,26 @@ def _parser() -> argparse.ArgumentParser:
     add("--no-grl", action="store_true", help="the baseline: no GRL and no GRG (default: off)")
     add("--no-grg", action="store_true", help="GRL without GRG (default: off)")
     add("--no-degrade", action="store_true", help="feed the clean cached mask (default: off)")
+    add(
+        "--input",
+        choices=INPUTS,
+        default="mask",
+        help="what the BEV encoder reads: cameras (the images and calibrations through the "
+        "camera encoder) or mask (a copy of the cached GT mask: the cheap control, and what a "
+        "cache without images can train) (default: %(default)s)",
+    )
+    add(
+        "--image-scale",
+        type=float,
+        help=_preset_help(
+            "--input cameras: the images' scale of their recorded size", "image_scale"
+        ),
+    )
+    add(
+        "--camera-root",
+        help="--input cameras: the dataset folder the cached image paths are relative to "
+        "(default: the one the cache's manifest records)",
+    )
     add("--embed-dims", type=int, help=_preset_help("query and BEV channels", "embed_dims"))
     add("--num-queries", type=int, help=_preset_help("instance queries", "num_queries"))
     add("--num-layers", type=int, help=_preset_help("decoder layers", "num_layers"))
@@ -159,6 +179,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         **{name: value[name] for name in _MODEL},
         grl=preset.model.grl and not args.no_grl,
         grg=preset.model.grg and not (args.no_grl or args.no_grg),
+        input=args.input,
     )
     config = TrainConfig(
         data=args.data,
@@ -178,6 +199,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         threads=args.threads,
         amp=args.amp,
         progress=not args.quiet,
+        camera_root=args.camera_root,
         model=model,
     )
     if args.no_degrade:
@@ -199,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"train_mapgr: preset {args.preset}: {model.embed_dims}-d, {model.num_queries} queries, "
         f"{model.num_layers} layers, {config.steps} steps of batch {config.batch_size}, "
-        f"lr {config.lr:g}",
+        f"lr {config.lr:g}, input {_input_line(config)}",
         file=sys.stderr,
     )
     try:
@@ -225,6 +247,13 @@ def main(argv: list[str] | None = None) -> int:
         return INTERRUPTED
     print(_summary(result, config.steps, args.out))
     return 0
+
+
+def _input_line(config: TrainConfig) -> str:
+    if config.model.input == "mask":
+        return "mask (a copy of the cached GT mask)"
+    scale = "as recorded" if config.image_scale is None else f"x{config.image_scale:g}"
+    return f"cameras (images {scale}, ground-plane IPM)"
 
 
 def _summary(result: TrainResult, steps: int, out: str) -> str:

@@ -8,8 +8,8 @@ BEV shape (`mask_shape / bev_stride`, laid out like the mask) and adds a positio
 
 Pixel convention: `ego2img` gives OpenCV pixel coordinates (pixel (0, 0)'s centre at (0, 0)).
 The backbone downsamples only with 2 x 2 stride-2 convolutions on images padded to a multiple
-of its stride, so feature cell j covers input pixels [s j, s j + s) exactly and grid_sample's
-`align_corners=False` convention holds: gx = (2 u + 1) / W_padded - 1.
+of its stride, so feature cell j covers input pixels [s j, s j + s) exactly: pixel u lies at
+feature coordinate (u + 0.5) / s - 0.5 (grid_sample's `align_corners=False` convention).
 """
 
 from __future__ import annotations
@@ -140,12 +140,38 @@ def project_ground(
     return pixels, (depth > MIN_DEPTH) & inside
 
 
-def pixels_to_grid(pixels: torch.Tensor, padded_size: tuple[int, int]) -> torch.Tensor:
-    """OpenCV pixel (u, v) -> grid_sample's (gx, gy) on a feature map covering an image padded
-    (right / bottom) to `padded_size` (H, W), align_corners=False."""
-    height, width = padded_size
-    scale = pixels.new_tensor([2.0 / width, 2.0 / height])
-    return (2.0 * pixels + 1.0) * (scale / 2.0) - 1.0
+def sample_features(
+    features: torch.Tensor, pixels: torch.Tensor, valid: torch.Tensor, stride: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Bilinear samples of image features at the seen pixels, averaged over the cameras.
+
+    features [B, N, C, h, w] (cell j covering pixels [s j, s j + s)), pixels [B, N, P, 2] (u, v),
+    valid [B, N, P] -> mean [B, P, C] over the cameras with `valid` (0 where none) and their
+    count [B, P]. Equal to `grid_sample(align_corners=False, padding_mode="zeros")` at
+    gx = (2 u + 1) / (w s) - 1, but only the (camera, cell) pairs that see each other are
+    gathered (a cell is seen by one or two of six cameras, so this is 3-6 x less work).
+    """
+    batch, cameras, channels, height, width = features.shape
+    points = pixels.shape[2]
+    b, n, p = valid.nonzero(as_tuple=True)
+    seen = pixels[b, n, p]
+    fx = (seen[:, 0] + 0.5) / stride - 0.5
+    fy = (seen[:, 1] + 0.5) / stride - 0.5
+    x0, y0 = fx.floor(), fy.floor()
+    wx, wy = (fx - x0)[:, None], (fy - y0)[:, None]
+    table = features.permute(0, 1, 3, 4, 2).reshape(-1, channels)
+    base = (b * cameras + n) * height
+    total = features.new_zeros(batch * points, channels)
+    for dy, weight_y in ((0, 1 - wy), (1, wy)):
+        for dx, weight_x in ((0, 1 - wx), (1, wx)):
+            xi, yi = x0.long() + dx, y0.long() + dy
+            inside = ((xi >= 0) & (xi < width) & (yi >= 0) & (yi < height))[:, None]
+            index = (base + yi.clamp(0, height - 1)) * width + xi.clamp(0, width - 1)
+            value = table.index_select(0, index) * (weight_x * weight_y * inside).to(table.dtype)
+            total = total.index_add(0, b * points + p, value)
+    count = valid.sum(1).reshape(batch * points, 1).to(total.dtype)
+    mean = total / count.clamp(min=1.0)
+    return mean.reshape(batch, points, channels), count.reshape(batch, points)
 
 
 class CameraBEVEncoder(BEVEncoder):
@@ -209,26 +235,19 @@ class CameraBEVEncoder(BEVEncoder):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Image features [B, N, C, h, w] -> sampled BEV [B, C, Hs, Ws] (mean over the cameras
         that see each cell; 0 where none does) and the count of those cameras [B, 1, Hs, Ws]."""
-        batch_size, cameras, channels, feat_h, feat_w = features.shape
-        stride = self.backbone.stride
         pixels, valid = project_ground(
             self.centres, batch["ground_z"], batch["ego2img"].float(), image_size
         )
-        grid = pixels_to_grid(pixels, (feat_h * stride, feat_w * stride))
-        flat = features.reshape(batch_size * cameras, channels, feat_h, feat_w)
-        grid = grid.reshape(batch_size * cameras, 1, -1, 2).to(flat.dtype)
-        sampled = F.grid_sample(flat, grid, mode="bilinear", align_corners=False)
-        sampled = sampled.reshape(batch_size, cameras, channels, -1)
-        weight = valid.to(sampled.dtype)[:, :, None, :]
-        seen = weight.sum(1)  # [B, 1, P]
-        mean = (sampled * weight).sum(1) / seen.clamp(min=1.0)
-        shape = (batch_size, -1, *self.sample_shape)
-        return mean.reshape(shape), seen.reshape(shape)
+        mean, seen = sample_features(features, pixels, valid, self.backbone.stride)
+        shape = (features.shape[0], -1, *self.sample_shape)
+        return mean.transpose(1, 2).reshape(shape), seen.reshape(shape)
 
     def forward(self, batch: Mapping[str, Any]) -> torch.Tensor:
         images = batch["images"]
         if images.ndim != 5 or images.shape[2] != 3:
-            raise ValueError(f"CameraBEVEncoder: images must be [B, N, 3, H, W], got {images.shape}")
+            raise ValueError(
+                f"CameraBEVEncoder: images must be [B, N, 3, H, W], got {images.shape}"
+            )
         batch_size, cameras, _, height, width = images.shape
         features = self.backbone(images.reshape(batch_size * cameras, 3, height, width))
         features = features.reshape(batch_size, cameras, *features.shape[1:])

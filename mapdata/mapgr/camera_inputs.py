@@ -27,7 +27,11 @@ from mapdata.geometry import Frame
 from mapdata.types import MapSample
 
 # cv2.imread flags that decode at 1/2, 1/4, 1/8 of the size straight from the JPEG's DCT.
-_REDUCED = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}
+_REDUCED = {
+    2: cv2.IMREAD_REDUCED_COLOR_2,
+    4: cv2.IMREAD_REDUCED_COLOR_4,
+    8: cv2.IMREAD_REDUCED_COLOR_8,
+}
 
 
 @dataclass(frozen=True)
@@ -114,7 +118,10 @@ class CameraReader:
         ground_z = 0.0 if sample.dataset == "av2" else float(ego_z - gt_pose[2, 3])
         static = _SampleCameras(
             sample.sample_id,
-            tuple(paths), tuple(sizes), np.stack(matrices).astype(np.float32), ground_z
+            tuple(paths),
+            tuple(sizes),
+            np.stack(matrices).astype(np.float32),
+            ground_z,
         )
         self._static[index] = static
         return static

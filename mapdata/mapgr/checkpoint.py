@@ -36,6 +36,7 @@ RESUME_KEYS = (
     "loss",
     "degrade",
     "ordering",
+    "image_scale",
 )
 
 

@@ -10,6 +10,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
+# What the BEV encoder reads: the camera images, or a copy of the cached mask (the control).
+INPUTS = ("cameras", "mask")
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -36,10 +39,30 @@ class ModelConfig:
     grg_pool_size: tuple[int, int] = (25, 13)
     grg_embed_dims: int = 256
     grad_weakening: float = 0.8
+    # The BEV encoder's input: "mask" (a copy of the cached GT mask, the cheap control) or
+    # "cameras" (the images through `CameraBEVEncoder`); the image backbone's stages (one
+    # stride-2 stage per entry), residual blocks per stage, output channels, and the stride of
+    # the ground-plane sampling grid relative to the mask.
+    input: str = "mask"
+    image_channels: tuple[int, ...] = (64, 128, 256, 512)
+    image_blocks: int = 2
+    image_feature_channels: int = 256
+    ipm_stride: int = 2
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "grl_map_size", tuple(self.grl_map_size))
         object.__setattr__(self, "grg_pool_size", tuple(self.grg_pool_size))
+        object.__setattr__(self, "image_channels", tuple(self.image_channels))
+        if self.input not in INPUTS:
+            raise ValueError(f"ModelConfig.input must be one of {INPUTS}, got {self.input!r}")
+        if not self.image_channels or min(self.image_channels) < 1 or self.image_blocks < 0:
+            raise ValueError("ModelConfig: image_channels must be >= 1 each, image_blocks >= 0")
+        if self.image_feature_channels < 1 or self.ipm_stride not in (1, 2, 4, 8):
+            raise ValueError("ModelConfig: image_feature_channels >= 1, ipm_stride 1, 2, 4 or 8")
+        if self.input == "cameras" and self.bev_stride % self.ipm_stride:
+            raise ValueError(
+                f"ModelConfig.ipm_stride {self.ipm_stride} must divide bev_stride {self.bev_stride}"
+            )
         positive = (
             "num_classes",
             "num_points",
@@ -88,6 +111,7 @@ class ModelConfig:
         data = asdict(self)
         data["grl_map_size"] = list(self.grl_map_size)
         data["grg_pool_size"] = list(self.grg_pool_size)
+        data["image_channels"] = list(self.image_channels)
         return data
 
     @classmethod

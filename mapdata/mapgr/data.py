@@ -11,10 +11,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from mapdata.cache.reader import MapCache
 from mapdata.cache.torch import MapDataset
 from mapdata.errors import InputError
 from mapdata.eval import load_gt
 from mapdata.eval.evaluator import GTFrame
+from mapdata.mapgr.camera_inputs import CameraInputs, CameraReader
 from mapdata.types import GTConfig, MapSample
 
 # Frame selection of each dataset's validation protocol: MapTRv2 validates AV2 on every 4th
@@ -32,6 +34,8 @@ class CacheData:
 
     `interval` / `interval_scope` select frames as `MapCache` does; `ordering` is the read-time
     set of permutation-equivalent orderings the matcher chooses from ("maptr_v2" or "full").
+    `cameras`: also read every sample's camera images and calibration (`camera_inputs`); its
+    root None means the dataset root the manifest records.
     """
 
     def __init__(
@@ -40,6 +44,7 @@ class CacheData:
         interval: int = 1,
         interval_scope: str = "split",
         ordering: str = "maptr_v2",
+        cameras: CameraInputs | None = None,
     ) -> None:
         self.path = Path(path)
         self.interval = interval
@@ -57,6 +62,20 @@ class CacheData:
         if len(self.dataset) == 0:
             raise InputError(self.path, None, "the cache holds no samples")
         self._eval_gt: dict[str, GTFrame] | None = None
+        self.cameras: CameraReader | None = None
+        if cameras is not None:
+            root = cameras.root or self.dataset.cache.manifest.get("dataset_root")
+            if not root:
+                raise InputError(
+                    self.path,
+                    None,
+                    "the manifest records no dataset root for the camera images; give it "
+                    "(train_mapgr --camera-root) or train with --input mask",
+                )
+            inputs = CameraInputs(str(root), cameras.scale)
+            self.cameras = CameraReader(inputs, self.config.origin, self.path)
+            # The training columns leave the camera records out: a reader of every column.
+            self._records = MapCache(self.path, interval=interval, interval_scope=interval_scope)
 
     @property
     def dataset_name(self) -> str:
@@ -99,10 +118,13 @@ class CacheData:
         return self.dataset[index]
 
     def batch(self, indices: Sequence[int]) -> dict[str, Any]:
-        """The collated batch of these samples; the mask is required (GRL, raster encoder)."""
+        """The collated batch of these samples; the mask is required (GRL, raster encoder).
+        With cameras, also "images", "ego2img" and "ground_z" (`camera_inputs`)."""
         batch = self.dataset.collate(self.dataset.__getitems__(indices))
         if "mask" not in batch:
             raise InputError(self.path, batch["sample_id"][0], "the cache holds no BEV masks")
+        if self.cameras is not None:
+            batch.update(self.cameras.read(indices, self._records.__getitem__))
         return batch
 
     def eval_gt(self) -> dict[str, GTFrame]:

@@ -16,6 +16,7 @@ import torch
 from torch import nn
 
 from mapdata.mapgr.bev import BEVEncoder, RasterBEVEncoder
+from mapdata.mapgr.camera_bev import CameraBEVEncoder
 from mapdata.mapgr.config import ModelConfig
 from mapdata.mapgr.decoder import DecoderLayer, DetectionHeads
 from mapdata.mapgr.grg import GlobalRepresentationGuidance
@@ -121,15 +122,37 @@ class MapGR(nn.Module):
         return out
 
 
-def build_model(config: ModelConfig, mask_shape: tuple[int, int], in_channels: int) -> MapGR:
-    """MapGR over the default raster BEV encoder (degraded cached mask of `in_channels`)."""
-    encoder = RasterBEVEncoder(
-        in_channels,
-        mask_shape,
-        config.embed_dims,
-        stride=config.bev_stride,
-        hidden_channels=config.encoder_channels,
-    )
+def build_model(
+    config: ModelConfig,
+    mask_shape: tuple[int, int],
+    in_channels: int,
+    roi: tuple[float, float, float, float] | None = None,
+) -> MapGR:
+    """MapGR over the encoder `config.input` names: the raster one (degraded cached mask of
+    `in_channels`) or the camera one (needs the cache's `roi`); GRL predicts `in_channels`."""
+    encoder: BEVEncoder
+    if config.input == "cameras":
+        if roi is None:
+            raise ValueError("build_model: the camera encoder needs the cache's ROI")
+        encoder = CameraBEVEncoder(
+            roi,
+            mask_shape,
+            config.embed_dims,
+            bev_stride=config.bev_stride,
+            ipm_stride=config.ipm_stride,
+            image_channels=config.image_channels,
+            image_blocks=config.image_blocks,
+            feature_channels=config.image_feature_channels,
+            hidden_channels=config.encoder_channels,
+        )
+    else:
+        encoder = RasterBEVEncoder(
+            in_channels,
+            mask_shape,
+            config.embed_dims,
+            stride=config.bev_stride,
+            hidden_channels=config.encoder_channels,
+        )
     return MapGR(config, encoder, mask_shape, mask_channels=in_channels)
 
 

@@ -25,6 +25,7 @@ from tqdm import tqdm
 from mapdata.cache.reader import INTERVAL_SCOPES
 from mapdata.errors import InputError
 from mapdata.mapgr.bev import DEGRADED_MASK_KEY
+from mapdata.mapgr.camera_inputs import CameraInputs
 from mapdata.mapgr.checkpoint import (
     CHECKPOINT_NAME,
     METRICS_NAME,
@@ -95,6 +96,11 @@ class TrainConfig:
     stop_at: int = 0
     max_predictions: int = 50
     progress: bool = True
+    # Camera input (model.input == "cameras"): the images' scale of their recorded size (None:
+    # as recorded) and the dataset root their cached paths are relative to (None: the one the
+    # training cache's manifest records).
+    image_scale: float | None = None
+    camera_root: str | None = None
     model: ModelConfig = field(default_factory=ModelConfig)
     loss: LossConfig = field(default_factory=LossConfig)
     degrade: DegradeConfig = field(default_factory=DegradeConfig)
@@ -126,6 +132,14 @@ class TrainConfig:
             raise ValueError(f"--grad-clip must be >= 0 (0: no clipping), got {self.grad_clip}")
         if self.weight_decay < 0:
             raise ValueError(f"--weight-decay must be >= 0, got {self.weight_decay}")
+        if self.image_scale is not None and not 0 < self.image_scale <= 1:
+            raise ValueError(f"--image-scale must be in (0, 1], got {self.image_scale}")
+
+    def camera_inputs(self) -> CameraInputs | None:
+        """What the data reads of the cameras (None for the mask input)."""
+        if self.model.input != "cameras":
+            return None
+        return CameraInputs(self.camera_root or "", self.image_scale)
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
@@ -186,7 +200,10 @@ def add_degraded_mask(
     config: DegradeConfig,
     generator: torch.Generator,
 ) -> dict[str, Any]:
-    """The raster encoder's input: a degraded copy of the batch's cached mask."""
+    """The raster encoder's input: a degraded copy of the batch's cached mask (nothing for
+    the camera encoder, which does not read it)."""
+    if "images" in batch:
+        return batch
     degraded = degrade_masks(
         batch["mask"], batch["classes"], batch["points"], roi, config, generator
     )
@@ -255,7 +272,7 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
     out = Path(config.out)
     # Everything that can be checked is checked before step 1: the run directory, both caches
     # (the validation GT is read whole, so a bad value in it is found now, not mid-run).
-    train_data = CacheData(config.data, ordering=config.ordering)
+    train_data = CacheData(config.data, ordering=config.ordering, cameras=config.camera_inputs())
     train_data.batch([0])
     val_data = _open_validation(config)
     if val_data is not None:
@@ -277,7 +294,9 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
     fingerprint = train_data.fingerprint()
 
     torch.manual_seed(config.seed)
-    model = build_model(config.model, train_data.mask_shape, train_data.mask_channels).to(device)
+    model = build_model(
+        config.model, train_data.mask_shape, train_data.mask_channels, train_data.roi
+    ).to(device)
     optimizer = torch.optim.AdamW(
         model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True
     )
@@ -431,7 +450,13 @@ def _open_validation(config: TrainConfig) -> CacheData | None:
     interval = config.val_interval
     if interval is None:
         interval = protocol_interval(CacheData(config.val_data).dataset_name)
-    return CacheData(config.val_data, interval, config.val_interval_scope, config.ordering)
+    return CacheData(
+        config.val_data,
+        interval,
+        config.val_interval_scope,
+        config.ordering,
+        cameras=config.camera_inputs(),
+    )
 
 
 def _checkpoint_state(
