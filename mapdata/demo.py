@@ -29,10 +29,10 @@ from mapdata.synthetic.nuscenes import write_nuscenes
 NUSCENES_VERSION = "v1.0-mini"
 # The MapGR preset the demo trains: small enough to learn visibly in minutes on a CPU.
 DEMO_PRESET = "cpu-small"
-# The demo's train_mapgr options over the preset (the ablation keeps the preset as it is): the
-# clean cached mask as input (the degradation's instance dropout teaches lines where the mask
-# shows none) and a lower peak lr, best of 1e-3 ... 4e-3 on clean input (docs/mapgr.md).
-DEMO_TRAIN_OPTIONS = ("--no-degrade", "--lr", "1.5e-3")
+# The demo's train_mapgr options over the preset: MapGR reads the rendered camera images
+# (`--input cameras`, images at the preset's 1/4 of 640 x 360) and a peak lr of 1.5e-3, the
+# best of 1e-3 ... 4e-3 for this decoder (docs/mapgr.md).
+DEMO_TRAIN_OPTIONS = ("--input", "cameras", "--lr", "1.5e-3")
 # Training steps: 1,200 reach mAP_2 0.515 on mini_val (1,000: 0.498) in about four minutes of
 # one core (docs/mapgr.md).
 DEMO_STEPS = 1200
@@ -120,8 +120,8 @@ def run_demo(out: Path, steps: int, workers: int, seed: int, threads: int = 0) -
     )
     run_dir = out / "runs" / "mapgr"
     _step(
-        f"train_mapgr (preset {DEMO_PRESET}: {PRESETS[DEMO_PRESET].description}; "
-        f"demo options {' '.join(DEMO_TRAIN_OPTIONS)})",
+        f"train_mapgr from the six synthetic cameras (preset {DEMO_PRESET}: "
+        f"{PRESETS[DEMO_PRESET].description}; demo options {' '.join(DEMO_TRAIN_OPTIONS)})",
         train_mapgr.main,
         [
             "--data",
@@ -139,6 +139,8 @@ def run_demo(out: Path, steps: int, workers: int, seed: int, threads: int = 0) -
             "--threads",
             str(threads),
             "--overwrite",
+            "--camera-root",
+            str(nuscenes_root),
             *DEMO_TRAIN_OPTIONS,
         ],
     )
@@ -222,8 +224,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"demo done in {time.perf_counter() - start:.0f} s: nuScenes mini_val "
         f"mAP_2 {result['mAP_2']:.3f}, mAP_1 {result['mAP_1']:.3f} after {args.steps} steps "
-        f"of the {DEMO_PRESET} preset with {' '.join(DEMO_TRAIN_OPTIONS)} "
-        "(docs/mapgr.md has the paper-size schedule)"
+        f"of the {DEMO_PRESET} preset from the camera images ({' '.join(DEMO_TRAIN_OPTIONS)}; "
+        "docs/mapgr.md has the paper-size schedule)"
     )
     return 0
 

@@ -3,6 +3,14 @@
     PYTHONPATH=. python scripts/ablate_mapgr.py --out /tmp/ablate --steps 800 --val-every 200 \\
         --seeds 0 1 2 [--av2-train CACHE --av2-val CACHE] --json /tmp/ablate.json
 
+    PYTHONPATH=. python scripts/ablate_mapgr.py --input cameras --datasets nuscenes \\
+        --nuscenes-train DEMO/cache/nuscenes-mini_train \\
+        --nuscenes-val DEMO/cache/nuscenes-mini_val --camera-root DEMO/data/nuscenes \\
+        --out /tmp/ablate-cam --steps 600 --val-every 200
+
+`--input cameras` trains every variant from the camera images (the preset's camera encoder and
+image scale); the road scenes have no images, so it needs a cache pair with cameras
+(`--nuscenes-train/--nuscenes-val`, e.g. the demo's synthetic nuScenes, or `--av2-*`).
 Datasets: synthetic road scenes (`mapdata.synthetic.road_scenes`, written here: `--train` and
 `--val` frames, a coarse 0.6 m raster and 10 points per instance to keep CPU steps cheap) and,
 when given, a real AV2 pair of caches (e.g. three fixture logs for training, the fourth for
@@ -25,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from mapdata.mapgr.checkpoint import METRICS_NAME
+from mapdata.mapgr.config import INPUTS
 from mapdata.mapgr.presets import PRESETS
 from mapdata.mapgr.train import TrainConfig, train
 from mapdata.synthetic.road_scenes import write_road_cache
@@ -39,9 +48,10 @@ VARIANTS = {
 ROADS_CONFIG = GTConfig(resolution=0.6, num_points=10)
 
 
-def run_dir(out: Path, dataset: str, variant: str, seed: int) -> Path:
+def run_dir(out: Path, dataset: str, variant: str, seed: int, source: str = "mask") -> Path:
     slug = variant.strip("+").replace("+", "-")
-    return out / "runs" / f"{dataset}-{slug}-seed{seed}"
+    prefix = "" if source == "mask" else f"{source}-"
+    return out / "runs" / f"{prefix}{dataset}-{slug}-seed{seed}"
 
 
 def run_one(
@@ -53,12 +63,12 @@ def run_one(
     args: argparse.Namespace,
 ) -> dict[str, Any]:
     """Train one (dataset, variant, seed); reuse a finished run's metrics."""
-    directory = run_dir(out, dataset, variant, seed)
+    directory = run_dir(out, dataset, variant, seed, args.input)
     metrics_path = directory / METRICS_NAME
     if metrics_path.is_file():
         metrics = json.loads(metrics_path.read_text())
         if any(entry["step"] == args.steps for entry in metrics["val"]):
-            return _row(dataset, variant, seed, metrics)
+            return _row(_label(dataset, args.input), variant, seed, metrics)
     preset = PRESETS[PRESET]
     config = TrainConfig(
         data=str(caches[0]),
@@ -73,10 +83,12 @@ def run_one(
         log_every=50,
         threads=args.threads,
         progress=False,
-        model=replace(preset.model, **VARIANTS[variant]),
+        image_scale=preset.image_scale,
+        camera_root=args.camera_root,
+        model=replace(preset.model, **VARIANTS[variant], input=args.input),
     )
     train(config, overwrite=True)
-    row = _row(dataset, variant, seed, json.loads(metrics_path.read_text()))
+    row = _row(_label(dataset, args.input), variant, seed, json.loads(metrics_path.read_text()))
     print(
         f"{dataset} {variant} seed {seed}: mAP_2 {row['mAP_2']:.3f}, "
         f"{row['ms_per_step']:.0f} ms/step",
@@ -84,6 +96,11 @@ def run_one(
         flush=True,
     )
     return row
+
+
+def _label(dataset: str, source: str) -> str:
+    """The table's name of a dataset: "nuscenes-cameras" for the camera input."""
+    return dataset if source == "mask" else f"{dataset}-{source}"
 
 
 def _row(dataset: str, variant: str, seed: int, metrics: dict[str, Any]) -> dict[str, Any]:
@@ -156,9 +173,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--datasets",
         nargs="+",
-        choices=("roads", "av2"),
-        default=["roads", "av2"],
-        help="which datasets to train on (default: roads, and av2 when given)",
+        choices=("roads", "av2", "nuscenes"),
+        default=["roads", "av2", "nuscenes"],
+        help="which datasets to train on (default: roads, and av2 / nuscenes when given)",
+    )
+    parser.add_argument(
+        "--input",
+        choices=INPUTS,
+        default="mask",
+        help="what the encoder reads: the cached mask (the control) or the camera images "
+        "(default: %(default)s)",
+    )
+    parser.add_argument("--nuscenes-train", type=Path, help="a nuScenes training cache")
+    parser.add_argument("--nuscenes-val", type=Path, help="its validation cache")
+    parser.add_argument(
+        "--camera-root",
+        help="--input cameras: the dataset root of the images (default: the manifest's)",
     )
     parser.add_argument("--train", type=int, default=64, help="road-scene training frames")
     parser.add_argument("--val", type=int, default=32, help="road-scene validation frames")
@@ -181,14 +211,21 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--out is required to train")
     if (args.av2_train is None) != (args.av2_val is None):
         parser.error("--av2-train and --av2-val go together")
-    roads = (
-        write_road_cache(args.out / "roads-train", args.train, 0, ROADS_CONFIG),
-        write_road_cache(args.out / "roads-val", args.val, 1, ROADS_CONFIG, split="val"),
-    )
-    datasets = {"roads": roads}
+    if (args.nuscenes_train is None) != (args.nuscenes_val is None):
+        parser.error("--nuscenes-train and --nuscenes-val go together")
+    datasets: dict[str, tuple[Path, Path]] = {}
+    if "roads" in args.datasets and args.input == "mask":  # road scenes have no images
+        datasets["roads"] = (
+            write_road_cache(args.out / "roads-train", args.train, 0, ROADS_CONFIG),
+            write_road_cache(args.out / "roads-val", args.val, 1, ROADS_CONFIG, split="val"),
+        )
     if args.av2_train is not None:
         datasets["av2"] = (args.av2_train, args.av2_val)
+    if args.nuscenes_train is not None:
+        datasets["nuscenes"] = (args.nuscenes_train, args.nuscenes_val)
     datasets = {name: caches for name, caches in datasets.items() if name in args.datasets}
+    if not datasets:
+        parser.error("no dataset to train on (--input cameras needs --nuscenes-* or --av2-*)")
     rows = []
     for seed in args.seeds:
         for dataset, caches in datasets.items():

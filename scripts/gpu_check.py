@@ -1,6 +1,7 @@
 """GPU readiness check of the MapGR trainer: the paper-size model, AMP, checkpoint/resume.
 
     PYTHONPATH=. python scripts/gpu_check.py --device cuda --amp [--steps 300] [--json out.json]
+    PYTHONPATH=. python scripts/gpu_check.py --device cuda --amp --input cameras
 
 Writes caches of synthetic road scenes, trains the `paper` preset for `--steps` steps in two
 halves (the second one resumed from the first one's checkpoint), validates at the end, and
@@ -8,6 +9,9 @@ checks: every logged loss and every weight finite, the loss falls (mean of the l
 the logged losses below 0.7 x the first tenth's), the resumed run continues at the saved step
 with the optimizer state restored. Reports ms/step, samples/s, peak GPU memory and mAP. Exits 1
 when a check fails. `--device cpu --tiny` runs the same sequence on a tiny model, as a test.
+`--input cameras`: the paper-size camera model instead (the `paper` preset's ResNet-18-shaped
+backbone and ground-plane IPM) on a synthetic nuScenes with rendered cameras at 800 x 450 (the
+paper's nuScenes x0.5), converted to mini_train / mini_val caches here.
 """
 
 from __future__ import annotations
@@ -25,9 +29,13 @@ from typing import Any
 
 import torch
 
+from mapdata.cli import prepare_nuscenes
 from mapdata.mapgr.checkpoint import CHECKPOINT_NAME, METRICS_NAME
+from mapdata.mapgr.config import INPUTS
 from mapdata.mapgr.presets import PRESETS
 from mapdata.mapgr.train import TrainConfig, train
+from mapdata.synthetic.camera_render import ImageSettings
+from mapdata.synthetic.nuscenes import write_nuscenes
 from mapdata.synthetic.road_scenes import write_road_cache
 from mapdata.types import GTConfig
 
@@ -44,15 +52,44 @@ TINY_CHANGES: dict[str, Any] = {
     "encoder_channels": 16,
     "grl_cnn_channels": 16,
 }
+# The tiny model's camera encoder (on 80 x 45 images).
+TINY_CAMERA: dict[str, Any] = {
+    "image_channels": (8, 16),
+    "image_blocks": 0,
+    "image_feature_channels": 16,
+}
+
+
+def camera_caches(work: Path, tiny: bool, samples_per_scene: int) -> tuple[Path, Path, Path]:
+    """A synthetic nuScenes with rendered cameras (8 scenes: 6 mini_train, 2 mini_val), its two
+    caches and its root; 800 x 450 images (80 x 45 with `tiny`)."""
+    root = work / "nuscenes"
+    images = ImageSettings(scale=0.05 if tiny else 0.5)
+    write_nuscenes(root, num_scenes=8, samples_per_scene=samples_per_scene, images=images)
+    caches = []
+    for split in ("mini_train", "mini_val"):
+        cache = work / f"cache-{split}"
+        argv = ["--root", str(root), "--version", "v1.0-mini", "--split", split]
+        if prepare_nuscenes.main([*argv, "--out", str(cache), "--workers", "1"]) != 0:
+            raise RuntimeError(f"prepare_nuscenes {split} failed")
+        caches.append(cache)
+    return caches[0], caches[1], root
 
 
 def run_check(args: argparse.Namespace, work: Path) -> tuple[dict[str, Any], list[str]]:
     """Train, resume, validate; the report and the list of failed checks."""
-    config_gt = GTConfig(resolution=0.6, num_points=10) if args.tiny else GTConfig()
-    train_cache = write_road_cache(work / "train", args.train_frames, 0, config_gt)
-    val_cache = write_road_cache(work / "val", args.val_frames, 1, config_gt, split="val")
     preset = PRESETS["paper"]
     model = replace(preset.model, **TINY_CHANGES) if args.tiny else preset.model
+    camera_root = None
+    if args.input == "cameras":
+        per_scene = max(2, args.train_frames // 6)
+        train_cache, val_cache, root = camera_caches(work, args.tiny, per_scene)
+        model = replace(model, input="cameras", **(TINY_CAMERA if args.tiny else {}))
+        camera_root = str(root)
+    else:
+        config_gt = GTConfig(resolution=0.6, num_points=10) if args.tiny else GTConfig()
+        train_cache = write_road_cache(work / "train", args.train_frames, 0, config_gt)
+        val_cache = write_road_cache(work / "val", args.val_frames, 1, config_gt, split="val")
     config = TrainConfig(
         data=str(train_cache),
         val_data=str(val_cache),
@@ -67,6 +104,8 @@ def run_check(args: argparse.Namespace, work: Path) -> tuple[dict[str, Any], lis
         amp=args.amp,
         progress=not args.quiet,
         stop_at=args.steps // 2,
+        image_scale=None,  # the images are rendered at the size the model reads
+        camera_root=camera_root,
         model=model,
     )
     if args.device == "cuda":
@@ -100,6 +139,7 @@ def run_check(args: argparse.Namespace, work: Path) -> tuple[dict[str, Any], lis
     report = {
         "device": torch.cuda.get_device_name() if args.device == "cuda" else "cpu",
         "amp": args.amp,
+        "input": args.input,
         "steps": args.steps,
         "batch_size": args.batch_size,
         "parameters": second.parameters,
@@ -127,6 +167,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--train-frames", type=int, default=64, help="(default: %(default)s)")
     parser.add_argument("--val-frames", type=int, default=16, help="(default: %(default)s)")
     parser.add_argument("--tiny", action="store_true", help="a tiny model (CPU dry run)")
+    parser.add_argument(
+        "--input",
+        choices=INPUTS,
+        default="mask",
+        help="mask: road scenes through the raster encoder; cameras: the camera model on a "
+        "synthetic nuScenes with rendered images (default: %(default)s)",
+    )
     parser.add_argument("--json", type=Path, help="also write the report here")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     args = parser.parse_args(argv)

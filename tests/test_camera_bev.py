@@ -72,9 +72,7 @@ def test_cell_centres_follow_the_mask_layout() -> None:
 )
 def test_projection_is_ego2img(yaw: float, x: float, y: float, ground_z: float) -> None:
     ego2img = _ego2img(yaw)
-    pixels, valid = project_ground(
-        torch.tensor([[x, y]]), torch.tensor([ground_z]), ego2img, IMAGE
-    )
+    pixels, valid = project_ground(torch.tensor([[x, y]]), torch.tensor([ground_z]), ego2img, IMAGE)
     point = ego2img[0, 0].double().numpy() @ np.array([x, y, ground_z, 1.0])
     expected_valid = point[2] > 0.1
     if expected_valid:

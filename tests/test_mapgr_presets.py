@@ -98,11 +98,10 @@ def test_cuda_paths_without_a_gpu(monkeypatch: pytest.MonkeyPatch) -> None:
     assert train_mapgr.main([*BASE, "--device", "cuda", "--steps", "1"]) == 2
 
 
-@pytest.mark.slow
-def test_gpu_check_script_dry_run_on_cpu(tmp_path: Path) -> None:
-    result = subprocess.run(
+def _gpu_check_dry_run(tmp_path: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
         ["bash", str(REPO_ROOT / "scripts" / "gpu_check.sh"), "--device", "cpu", "--tiny"]
-        + ["--steps", "40", "--train-frames", "8", "--val-frames", "4", "--quiet"],
+        + ["--train-frames", "8", "--val-frames", "4", "--quiet", *extra],
         capture_output=True,
         text=True,
         env={
@@ -113,9 +112,24 @@ def test_gpu_check_script_dry_run_on_cpu(tmp_path: Path) -> None:
         },
         timeout=600,
     )
+
+
+@pytest.mark.slow
+def test_gpu_check_script_dry_run_on_cpu(tmp_path: Path) -> None:
+    result = _gpu_check_dry_run(tmp_path, "--input", "mask", "--steps", "40")
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     report = json.loads((tmp_path / "gpu_check.json").read_text())
     assert report["failures"] == [] and report["steps"] == 40
     assert report["loss_last_tenth"] < 0.7 * report["loss_first_tenth"]
     assert report["ms_per_step"] > 0 and report["samples_per_second"] > 0
     assert "all checks passed" in result.stdout
+
+
+@pytest.mark.slow
+def test_gpu_check_camera_model_dry_run_on_cpu(tmp_path: Path) -> None:
+    """The camera model's GPU check on a tiny model and 80 x 45 rendered images."""
+    result = _gpu_check_dry_run(tmp_path, "--input", "cameras", "--steps", "20")
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    report = json.loads((tmp_path / "gpu_check.json").read_text())
+    assert report["failures"] == [] and report["input"] == "cameras" and report["steps"] == 20
+    assert report["loss_last_tenth"] < 0.7 * report["loss_first_tenth"]
