@@ -91,7 +91,7 @@ def test_resized_intrinsics_keep_pixel_centres() -> None:
 def test_missing_image_and_missing_root_are_named(
     nus: tuple[Path, Path, Path], tmp_path: Path
 ) -> None:
-    root, train, _ = nus
+    _, train, _ = nus
     with pytest.raises(InputError, match="camera image missing or unreadable"):
         CacheData(train, cameras=CameraInputs(str(tmp_path))).batch([0])
     with pytest.raises(InputError, match="--camera-root"):

@@ -16,7 +16,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from mapdata.splits.tracks import Track
 
@@ -80,6 +79,8 @@ def _candidate_pairs(
 def linked_groups(tracks: Sequence[Track], distance: float) -> list[list[int]]:
     """Groups of track indices (each sorted; groups ordered by their first index): tracks of
     one city linked, directly or through others, by samples within `distance` metres."""
+    from scipy.spatial import cKDTree  # loaded by the split only, not by the CLI options
+
     groups = _UnionFind(len(tracks))
     by_city: dict[str, list[int]] = defaultdict(list)
     for index, track in enumerate(tracks):

@@ -5,17 +5,18 @@ unless asked); `convert_task` reads the log's map once, indexes it, picks the fr
 each frame's GT with the core's `make_sample`, all frames of the log in one batch, plus what
 an info-pickle export needs (lidar file, camera-time ego poses, prev/next frame of the log).
 Bad input raises `InputError` (that log fails, others go on); frames that cannot become
-samples are returned as counted `Discard`s.
+samples are returned as counted `Discard`s. The devkit and the GT rules are imported on first
+conversion only, so the options (`--help`) load neither.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
 from dataclasses import dataclass, replace
-from importlib import metadata
 from pathlib import Path
-from typing import Self
+from typing import TYPE_CHECKING, Self
 
 import numpy as np
 
@@ -27,20 +28,25 @@ from mapdata.converters.av2.frames import (
     read_poses,
     sensor_frames,
 )
-from mapdata.converters.av2.gt import log_instances
-from mapdata.converters.av2.index import LogIndex
-from mapdata.converters.av2.log_map import load_log_map
 from mapdata.converters.av2.logs import FAILED_LOGS, list_logs
-from mapdata.converters.av2.tracks import find_logs, log_tracks, official_splits
+from mapdata.converters.av2.profile import PROFILE
 from mapdata.converters.base import DatasetConverter, TaskListing
 from mapdata.errors import InputError
-from mapdata.sample import make_sample
-from mapdata.splits.assign import SplitAssignment, assign_splits, training_split_of
 from mapdata.splits.geo import GeoSplitOptions
-from mapdata.splits.leakage import is_training_split
-from mapdata.splits.nearest import TrainingPositions
 from mapdata.splits.options import add_split_set_options, geo_options, split_set_source_options
 from mapdata.types import Discard, GTConfig, MapSample
+
+if TYPE_CHECKING:
+    from mapdata.splits.assign import SplitAssignment
+    from mapdata.splits.nearest import TrainingPositions
+
+# What converting a log imports (the devkit's map API and geometry, the GT rules).
+_CONVERSION_MODULES = (
+    "av2.geometry.geometry",
+    "mapdata.converters.av2.gt",
+    "mapdata.converters.av2.log_map",
+    "mapdata.sample",
+)
 
 
 @dataclass(frozen=True)
@@ -55,7 +61,7 @@ class Av2LogTask:
 class Av2Converter(DatasetConverter):
     """Argoverse 2 sensor logs: one sample per lidar sweep, or per 1/hz tick of the poses."""
 
-    name = "av2"
+    name = PROFILE.name
     default_origin = "ego"
 
     def __init__(
@@ -86,15 +92,18 @@ class Av2Converter(DatasetConverter):
         self.split_set = split_set
         self.geo = geo or GeoSplitOptions()
         self.nearest_train = nearest_train
-        self._training: TrainingPositions | None = None  # set by list_tasks
+        self._training: TrainingPositions | None = None  # set by list_tasks (--nearest-train)
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--root", required=True, type=Path, help="dataset root or split folder")
+        parser.add_argument(
+            "--root", required=True, type=Path, help="dataset root or split folder (required)"
+        )
         parser.add_argument(
             "--split",
             required=True,
-            help="a split of --split-set: train, val or test (lilja-far: train_a, val_a, ...)",
+            help="a split of --split-set: train, val or test (lilja-far: train_a, val_a, ...) "
+            "(required)",
         )
         parser.add_argument(
             "--frames",
@@ -109,7 +118,7 @@ class Av2Converter(DatasetConverter):
         parser.add_argument(
             "--include-failed-logs",
             action="store_true",
-            help="also convert the logs the baseline drops for broken maps",
+            help="also convert the logs the baseline drops for broken maps (default: off)",
         )
         add_split_set_options(parser)
 
@@ -128,6 +137,8 @@ class Av2Converter(DatasetConverter):
         )
 
     def versions(self) -> dict[str, str]:
+        from importlib import metadata  # ~0.1 s: not on the --help path
+
         return {"av2": metadata.version("av2")}
 
     def source_options(self) -> dict[str, str | int | float | bool]:
@@ -158,6 +169,9 @@ class Av2Converter(DatasetConverter):
         return replace(listing, notes=(*listing.notes, self._read_training_positions()))
 
     def _assignment(self, logs: dict[str, Path]) -> SplitAssignment:
+        from mapdata.converters.av2.tracks import log_tracks, official_splits
+        from mapdata.splits.assign import assign_splits
+
         return assign_splits(
             self.split_set,
             self.name,
@@ -169,6 +183,11 @@ class Av2Converter(DatasetConverter):
 
     def _read_training_positions(self) -> str:
         """Read the training split's sample positions for `nearest_train_m`; a summary note."""
+        from mapdata.converters.av2.tracks import find_logs, log_tracks
+        from mapdata.splits.assign import training_split_of
+        from mapdata.splits.leakage import is_training_split
+        from mapdata.splits.nearest import TrainingPositions
+
         train_split = training_split_of(self.split)
         if is_training_split(self.split):
             return f"nearest_train_m not recorded: {self.split} is a training split"
@@ -179,6 +198,8 @@ class Av2Converter(DatasetConverter):
         return f"nearest_train_m against {len(names)} logs of {self.split_set}/{train_split}"
 
     def _split_set_tasks(self) -> TaskListing:
+        from mapdata.converters.av2.tracks import find_logs
+
         logs = find_logs(self.root)
         assignment = self._assignment(logs)
         names = assignment.names(self.split)
@@ -192,11 +213,22 @@ class Av2Converter(DatasetConverter):
         tasks = tuple(Av2LogTask(n, str(logs[n]), root) for n in kept)
         return TaskListing(tasks, tuple(notes))
 
+    def worker_init(self) -> None:
+        """Import the devkit and the GT rules once per worker, before its first log (so the
+        summary counts them as start-up, not as the first log's conversion)."""
+        for module in _CONVERSION_MODULES:
+            importlib.import_module(module)
+
     def convert_task(self, task: Av2LogTask, skip_ids: frozenset[str]) -> list[MapSample | Discard]:
         """Every frame of one log as a MapSample (or a Discard), sorted by timestamp.
 
         Frames whose sample id is in `skip_ids` (already cached) are not built again.
         """
+        from mapdata.converters.av2.gt import log_instances
+        from mapdata.converters.av2.index import LogIndex
+        from mapdata.converters.av2.log_map import load_log_map
+        from mapdata.sample import make_sample
+
         log_dir = Path(task.log_dir)
         log_map = load_log_map(log_dir)
         calibration = read_calibration(log_dir)
@@ -243,3 +275,6 @@ class Av2Converter(DatasetConverter):
         results.sort(key=lambda item: item[0])
         ordered = [result for _, result in results]
         return ordered if self._training is None else self._training.annotate(ordered)
+
+
+CONVERTER = Av2Converter

@@ -17,25 +17,18 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.feather as feather
-from av2.geometry.geometry import quat_to_mat
-from scipy.spatial.transform import Rotation, Slerp
 
+from mapdata.converters.av2.profile import PROFILE
 from mapdata.errors import InputError
 from mapdata.types import CameraRecord, Discard, DiscardReason
 
-RING_CAMERAS: tuple[str, ...] = (
-    "ring_front_center",
-    "ring_front_right",
-    "ring_front_left",
-    "ring_rear_right",
-    "ring_rear_left",
-    "ring_side_right",
-    "ring_side_left",
-)
+if TYPE_CHECKING:  # pyarrow loads with the first table read: `prepare_av2 --help` needs none
+    import pyarrow as pa
+
+RING_CAMERAS: tuple[str, ...] = PROFILE.cameras
 LIDAR = "up_lidar"
 POSES_FILE = "city_SE3_egovehicle.feather"
 # Half a 10 Hz frame: a frame farther than this from any pose sits in a gap of the pose stream.
@@ -80,6 +73,8 @@ class FrameSpec:
 
 def _se3(quat_wxyz: np.ndarray, translation: np.ndarray) -> np.ndarray:
     """[N, 4, 4] rigid transforms from scalar-first quaternions and translations."""
+    from av2.geometry.geometry import quat_to_mat  # scipy: loaded by the conversion only
+
     matrices = np.zeros((len(quat_wxyz), 4, 4))
     if len(quat_wxyz):
         matrices[:, :3, :3] = quat_to_mat(quat_wxyz)
@@ -89,6 +84,9 @@ def _se3(quat_wxyz: np.ndarray, translation: np.ndarray) -> np.ndarray:
 
 
 def _read_table(path: Path, record: str, columns: tuple[str, ...]) -> pa.Table:
+    import pyarrow as pa
+    import pyarrow.feather as feather
+
     if not path.is_file():
         raise InputError(path, record, "file missing")
     try:
@@ -119,6 +117,8 @@ def _check_quaternions(quat_wxyz: np.ndarray, path: Path, record: str) -> None:
 
 def _timestamps(table: pa.Table, path: Path, record: str) -> np.ndarray:
     """The int64 `timestamp_ns` column; another type is refused, never cast."""
+    import pyarrow as pa
+
     kind = table.schema.field("timestamp_ns").type
     if not pa.types.is_integer(kind):
         raise InputError(path, record, f"timestamp_ns must be an integer column, got {kind}")
@@ -211,6 +211,8 @@ def poses_at(poses: Poses, query_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray
         alpha = (query_ns[between] - stamps[lo]) / (stamps[hi] - stamps[lo])
         t0, t1 = poses.matrices[lo, :3, 3], poses.matrices[hi, :3, 3]
         matrices[between, :3, 3] = t0 + alpha[:, None] * (t1 - t0)
+        from scipy.spatial.transform import Rotation, Slerp  # loaded by the conversion only
+
         rotations = []
         for a, b, w in zip(lo.tolist(), hi.tolist(), alpha.tolist(), strict=True):
             pair = Rotation.from_matrix(poses.matrices[[a, b], :3, :3])

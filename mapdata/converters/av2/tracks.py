@@ -42,7 +42,7 @@ def log_track(log_dir: Path) -> Track:
     """The log's samples (10 Hz ticks of its poses): city-frame positions and headings."""
     poses = read_poses(log_dir)
     frames, _ = pose_frames(log_dir.name, poses, TRACK_HZ)
-    matrices = poses.matrices[[frame.pose_index for frame in frames]]
+    matrices = np.array([frame.city_from_ego for frame in frames]).reshape(-1, 4, 4)
     yaw = np.arctan2(matrices[:, 1, 0], matrices[:, 0, 0])
     city = city_of(find_map_archive(log_dir))
     return Track(log_dir.name, city, matrices[:, :2, 3], yaw)
