@@ -3,8 +3,8 @@
 Writes a synthetic nuScenes dataset (official layout, loaded by the real devkit) and a
 synthetic Argoverse 2 split (sensor layout, read with the real av2 package), both with camera
 images rendered from their maps (`mapdata.synthetic.camera_render`), converts both
-with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`) with the demo's
-overrides (`DEMO_TRAIN_OPTIONS`), evaluates its predictions with `evaluate_map`, renders pictures
+with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`) from the six
+rendered nuScenes cameras with the demo's overrides (`DEMO_TRAIN_OPTIONS`), evaluates its predictions with `evaluate_map`, renders pictures
 with `mapdata show`, and prints where everything is. Each step is the same function call as its
 command line.
 """
@@ -33,8 +33,8 @@ DEMO_PRESET = "cpu-small"
 # (`--input cameras`, images at the preset's 1/4 of 640 x 360) and a peak lr of 1.5e-3, the
 # best of 1e-3 ... 4e-3 for this decoder (docs/mapgr.md).
 DEMO_TRAIN_OPTIONS = ("--input", "cameras", "--lr", "1.5e-3")
-# Training steps: 1,200 reach mAP_2 0.515 on mini_val (1,000: 0.498) in about four minutes of
-# one core (docs/mapgr.md).
+# Training steps: from the cameras, mAP_2 on mini_val is 0.163 / 0.287 at 300 / 600 steps of
+# 1,200 (docs/mapgr.md has the curve and the time).
 DEMO_STEPS = 1200
 # The nuScenes mini_val frame the demo pictures: one with pedestrian crossings.
 DEMO_PICTURE_INDEX = 20

@@ -21,6 +21,7 @@ def test_demo_runs_every_stage_and_learns(
     out = capsys.readouterr().out
     assert "demo done in" in out and "where everything is" in out
     assert f"preset {DEMO_PRESET}" in out
+    assert "train_mapgr from the six synthetic cameras" in out and "--input cameras" in out
     assert f"demo options {' '.join(DEMO_TRAIN_OPTIONS)}" in out
     for name, frames in (("nuscenes-mini_train", 120), ("nuscenes-mini_val", 40), ("av2-val", 60)):
         assert len(MapCache(tmp_path / "cache" / name)) == frames
@@ -28,7 +29,7 @@ def test_demo_runs_every_stage_and_learns(
     assert metrics["num_samples"] == 40
     assert metrics["mAP_2"] >= 0.3, metrics
     config = json.loads((tmp_path / "runs" / "mapgr" / "metrics.json").read_text())["config"]
-    assert not any(config["degrade"].values()), config["degrade"]
+    assert config["model"]["input"] == "cameras" and not any(config["degrade"].values())
     pictures = sorted(p.name for p in (tmp_path / "pictures").glob("*.png"))
     assert pictures == ["av2_val_0.png", f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png"]
     assert all((tmp_path / "pictures" / p).stat().st_size > 10_000 for p in pictures)

@@ -219,6 +219,8 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
         num_classes=len(train_data.config.classes),
     )
     config = replace(config, model=model)
+    if model.input == "cameras":  # the camera encoder reads no mask: record no degradation
+        config = replace(config, degrade=DegradeConfig.none())
     fingerprint = train_data.fingerprint()
 
     torch.manual_seed(config.seed)
