@@ -4,9 +4,9 @@ Writes a synthetic nuScenes dataset (official layout, loaded by the real devkit)
 synthetic Argoverse 2 split (sensor layout, read with the real av2 package), both with camera
 images rendered from their maps (`mapdata.synthetic.camera_render`), converts both
 with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`) from the six
-rendered nuScenes cameras with the demo's overrides (`DEMO_TRAIN_OPTIONS`), evaluates its predictions with `evaluate_map`, renders pictures
-with `mapdata show`, and prints where everything is. Each step is the same function call as its
-command line.
+rendered nuScenes cameras with the demo's overrides (`DEMO_TRAIN_OPTIONS`), evaluates its
+predictions with `evaluate_map`, renders pictures with `mapdata show`, and prints where
+everything is. Each step is the same function call as its command line.
 """
 
 from __future__ import annotations
