@@ -56,6 +56,7 @@ TINY_CHANGES: dict[str, Any] = {
 TINY_CAMERA: dict[str, Any] = {
     "image_channels": (8, 16),
     "image_blocks": 0,
+    "image_stem_stride": 1,
     "image_feature_channels": 16,
 }
 

@@ -155,6 +155,7 @@ def test_encoder_gives_the_decoders_bev_and_trains_the_backbone() -> None:
         input="cameras",
         image_channels=(8, 16),
         image_blocks=1,
+        image_stem_stride=2,
         image_feature_channels=16,
     )
     model = build_model(config, MASK_SHAPE, 3, ROI)
@@ -166,5 +167,6 @@ def test_encoder_gives_the_decoders_bev_and_trains_the_backbone() -> None:
     assert bev.shape == (2, 32, MASK_SHAPE[0] // 4, MASK_SHAPE[1] // 4)
     output = model(batch)
     (output.points[-1].sum() + output.map_logits[0].sum()).backward()
-    first = model.encoder.backbone.stages[0].down[0].weight
+    assert model.encoder.backbone.stride == 8
+    first = model.encoder.backbone.stem[0].weight
     assert first.grad is not None and float(first.grad.abs().sum()) > 0

@@ -7,7 +7,7 @@ of the camera, inside the image). A small BEV CNN then brings the sampled grid t
 BEV shape (`mask_shape / bev_stride`, laid out like the mask) and adds a positional embedding.
 
 Pixel convention: `ego2img` gives OpenCV pixel coordinates (pixel (0, 0)'s centre at (0, 0)).
-The backbone downsamples only with 2 x 2 stride-2 convolutions on images padded to a multiple
+The backbone downsamples only with k x k stride-k convolutions on images padded to a multiple
 of its stride, so feature cell j covers input pixels [s j, s j + s) exactly: pixel u lies at
 feature coordinate (u + 0.5) / s - 0.5 (grid_sample's `align_corners=False` convention).
 """
@@ -63,20 +63,33 @@ class _Stage(nn.Module):
 
 
 class ImageBackbone(nn.Module):
-    """A ResNet-shaped CNN trained from scratch: one stage per entry of `channels`, each halving
-    the resolution; output stride 2 ** len(channels), `out_channels` channels."""
+    """A ResNet-shaped CNN trained from scratch: an optional stem (a `stem_stride` x
+    `stem_stride` conv of that stride, like ResNet's stride-4 stem), then one stage per entry of
+    `channels`, each halving the resolution; output stride stem_stride * 2 ** len(channels),
+    `out_channels` channels."""
 
-    def __init__(self, channels: Sequence[int], blocks: int, out_channels: int) -> None:
+    def __init__(
+        self, channels: Sequence[int], blocks: int, out_channels: int, stem_stride: int = 1
+    ) -> None:
         super().__init__()
-        if not channels:
-            raise ValueError("ImageBackbone: at least one stage")
-        stages, previous = [], 3
+        if not channels or stem_stride not in (1, 2, 4, 8):
+            raise ValueError("ImageBackbone: at least one stage, stem_stride 1, 2, 4 or 8")
+        previous = 3
+        self.stem: nn.Module = nn.Identity()
+        if stem_stride > 1:
+            self.stem = nn.Sequential(
+                nn.Conv2d(3, channels[0], stem_stride, stride=stem_stride, bias=False),
+                _norm(channels[0]),
+                nn.ReLU(inplace=True),
+            )
+            previous = channels[0]
+        stages = []
         for width in channels:
             stages.append(_Stage(previous, width, blocks))
             previous = width
         self.stages = nn.Sequential(*stages)
         self.neck = nn.Conv2d(previous, out_channels, 1)
-        self.stride = 2 ** len(channels)
+        self.stride = stem_stride * 2 ** len(channels)
         self.register_buffer("mean", torch.tensor(_MEAN).view(1, 3, 1, 1) * 255, persistent=False)
         self.register_buffer("std", torch.tensor(_STD).view(1, 3, 1, 1) * 255, persistent=False)
 
@@ -87,7 +100,7 @@ class ImageBackbone(nn.Module):
         pad_h, pad_w = -height % self.stride, -width % self.stride
         if pad_h or pad_w:  # right / bottom only: pixel (0, 0) stays where it is
             x = F.pad(x, (0, pad_w, 0, pad_h))
-        return self.neck(self.stages(x))
+        return self.neck(self.stages(self.stem(x)))
 
 
 def bev_cell_centres(
@@ -193,6 +206,7 @@ class CameraBEVEncoder(BEVEncoder):
         ipm_stride: int = 2,
         image_channels: Sequence[int] = (32, 64, 128),
         image_blocks: int = 1,
+        image_stem_stride: int = 1,
         feature_channels: int = 64,
         hidden_channels: int = 64,
     ) -> None:
@@ -209,7 +223,9 @@ class CameraBEVEncoder(BEVEncoder):
         self.register_buffer(
             "centres", bev_cell_centres(roi, self.sample_shape).reshape(-1, 2), persistent=False
         )
-        self.backbone = ImageBackbone(image_channels, image_blocks, feature_channels)
+        self.backbone = ImageBackbone(
+            image_channels, image_blocks, feature_channels, image_stem_stride
+        )
         layers: list[nn.Module] = []
         channels = feature_channels
         for _ in range((bev_stride // ipm_stride).bit_length() - 1):

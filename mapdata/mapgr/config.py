@@ -41,11 +41,12 @@ class ModelConfig:
     grad_weakening: float = 0.8
     # The BEV encoder's input: "mask" (a copy of the cached GT mask, the cheap control) or
     # "cameras" (the images through `CameraBEVEncoder`); the image backbone's stages (one
-    # stride-2 stage per entry), residual blocks per stage, output channels, and the stride of
-    # the ground-plane sampling grid relative to the mask.
+    # stride-2 stage per entry), residual blocks per stage, the stride of its stem (1: none),
+    # output channels, and the stride of the ground-plane sampling grid relative to the mask.
     input: str = "mask"
-    image_channels: tuple[int, ...] = (64, 128, 256, 512)
+    image_channels: tuple[int, ...] = (128, 256, 512)
     image_blocks: int = 2
+    image_stem_stride: int = 4
     image_feature_channels: int = 256
     ipm_stride: int = 2
 
@@ -57,6 +58,8 @@ class ModelConfig:
             raise ValueError(f"ModelConfig.input must be one of {INPUTS}, got {self.input!r}")
         if not self.image_channels or min(self.image_channels) < 1 or self.image_blocks < 0:
             raise ValueError("ModelConfig: image_channels must be >= 1 each, image_blocks >= 0")
+        if self.image_stem_stride not in (1, 2, 4, 8):
+            raise ValueError("ModelConfig.image_stem_stride must be 1, 2, 4 or 8")
         if self.image_feature_channels < 1 or self.ipm_stride not in (1, 2, 4, 8):
             raise ValueError("ModelConfig: image_feature_channels >= 1, ipm_stride 1, 2, 4 or 8")
         if self.input == "cameras" and self.bev_stride % self.ipm_stride:

@@ -142,6 +142,7 @@ def build_model(
             ipm_stride=config.ipm_stride,
             image_channels=config.image_channels,
             image_blocks=config.image_blocks,
+            image_stem_stride=config.image_stem_stride,
             feature_channels=config.image_feature_channels,
             hidden_channels=config.encoder_channels,
         )

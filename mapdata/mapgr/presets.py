@@ -6,8 +6,9 @@ option always wins. `paper` is the MapTR/MapGR size (the defaults of `ModelConfi
 uses it): a 64-d decoder with 24 queries, 3 layers (GRL/GRG after the first two), no dropout
 and a higher learning rate. Each preset also sizes the camera encoder (`--input cameras`):
 `paper` reads the images at 1/2 of their recorded size (the paper's nuScenes x0.5) through a
-ResNet-18-shaped backbone trained from scratch (4 stages of 64 ... 512 channels, 2 residual
-blocks each; the paper's ResNet-50 needs pretrained weights, which are not downloaded);
+ResNet-18-shaped backbone trained from scratch (a stride-4 stem, 3 stages of 128 / 256 / 512
+channels with 2 residual blocks each, stride 32; the paper's ResNet-50 needs pretrained
+weights, which are not downloaded);
 `cpu-small` reads them at 1/4 through 3 stages of 16 / 32 / 64 channels with no residual
 blocks, sampled straight onto the decoder's BEV grid (`ipm_stride` 4).
 """
@@ -46,6 +47,7 @@ _CPU_SMALL = ModelConfig(
     grg_embed_dims=64,
     image_channels=(16, 32, 64),
     image_blocks=0,
+    image_stem_stride=1,
     image_feature_channels=64,
     ipm_stride=4,
 )
