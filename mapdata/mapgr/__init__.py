@@ -13,6 +13,7 @@ from typing import Any
 _LAZY = {
     "BEVEncoder": "mapdata.mapgr.bev",
     "RasterBEVEncoder": "mapdata.mapgr.bev",
+    "CameraBEVEncoder": "mapdata.mapgr.camera_bev",
     "LossConfig": "mapdata.mapgr.config",
     "ModelConfig": "mapdata.mapgr.config",
     "DegradeConfig": "mapdata.mapgr.run_config",
