@@ -33,8 +33,8 @@ DEMO_PRESET = "cpu-small"
 # (`--input cameras`, images at the preset's 1/4 of 640 x 360) and a peak lr of 1.5e-3, the
 # best of 1e-3 ... 4e-3 for this decoder (docs/mapgr.md).
 DEMO_TRAIN_OPTIONS = ("--input", "cameras", "--lr", "1.5e-3")
-# Training steps: from the cameras, mAP_2 on mini_val is 0.163 / 0.287 at 300 / 600 steps of
-# 1,200 (docs/mapgr.md has the curve and the time).
+# Training steps: from the cameras, mAP_2 on mini_val is 0.163 / 0.287 / 0.316 / 0.320 at
+# 300 / 600 / 900 / 1,200 steps (docs/mapgr.md has the curve and the time).
 DEMO_STEPS = 1200
 # The nuScenes mini_val frame the demo pictures: one with pedestrian crossings.
 DEMO_PICTURE_INDEX = 20
