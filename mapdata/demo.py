@@ -4,9 +4,15 @@ Writes a synthetic nuScenes dataset (official layout, loaded by the real devkit)
 synthetic Argoverse 2 split (sensor layout, read with the real av2 package), both with camera
 images rendered from their maps (`mapdata.synthetic.camera_render`), converts both
 with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`) from the six
-rendered nuScenes cameras with the demo's overrides (`DEMO_TRAIN_OPTIONS`), evaluates its
-predictions with `evaluate_map`, renders pictures with `mapdata show`, and prints where
-everything is. Each step is the same function call as its command line.
+rendered nuScenes cameras with the demo's overrides (`DEMO_TRAIN_OPTIONS`), evaluates its predictions with `evaluate_map`, renders
+pictures with `mapdata show`, goes through the MapTR code base's files (`export_maptr`, a
+results file in MapTR's format, `import_maptr_results`, `evaluate_map`), and prints where
+everything is. Each stage is one entry of `STAGES` and calls the same functions as the
+command lines.
+
+The trainer reads the camera images (`--input cameras`: a small image backbone and inverse
+perspective mapping of the ground plane onto the BEV, docs/mapgr.md); `--input mask`, a copy of
+the cached GT mask, stays the cheap control.
 """
 
 from __future__ import annotations
@@ -16,11 +22,23 @@ import json
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 
-from mapdata.cli import evaluate_map, prepare_av2, prepare_nuscenes, show, train_mapgr
+from mapdata.cache.reader import MapCache
+from mapdata.cli import (
+    evaluate_map,
+    export_maptr,
+    import_maptr_results,
+    prepare_av2,
+    prepare_nuscenes,
+    show,
+    train_mapgr,
+)
+from mapdata.compat.maptr_results_writer import write_maptr_results
+from mapdata.eval import read_predictions
 from mapdata.mapgr.presets import PRESETS
 from mapdata.synthetic import av2_images, nuscenes_images
 from mapdata.synthetic.av2 import SyntheticAv2Log, write_av2_split
@@ -30,8 +48,8 @@ NUSCENES_VERSION = "v1.0-mini"
 # The MapGR preset the demo trains: small enough to learn visibly in minutes on a CPU.
 DEMO_PRESET = "cpu-small"
 # The demo's train_mapgr options over the preset: MapGR reads the rendered camera images
-# (`--input cameras`, images at the preset's 1/4 of 640 x 360) and a peak lr of 1.5e-3, the
-# best of 1e-3 ... 4e-3 for this decoder (docs/mapgr.md).
+# (`--input cameras`, at the preset's 1/4 of 640 x 360) with the peak lr chosen for this decoder
+# on the mask input (docs/mapgr.md, "The demo's training stage").
 DEMO_TRAIN_OPTIONS = ("--input", "cameras", "--lr", "1.5e-3")
 # Training steps: from the cameras, mAP_2 on mini_val is 0.163 / 0.287 / 0.316 / 0.320 at
 # 300 / 600 / 900 / 1,200 steps (docs/mapgr.md has the curve and the time).
@@ -40,8 +58,21 @@ DEMO_STEPS = 1200
 DEMO_PICTURE_INDEX = 20
 
 
-def _step(title: str, command: Callable[[list[str]], int], argv: list[str]) -> None:
-    """Run one command-line step; stop the demo with its exit code if it fails."""
+@dataclass
+class DemoRun:
+    """What the stages share: the options, and the paths each stage leaves for the next ones
+    (and for the final listing, in insertion order)."""
+
+    out: Path
+    steps: int
+    workers: int
+    seed: int
+    threads: int
+    paths: dict[str, Path] = field(default_factory=dict)
+
+
+def run_command(title: str, command: Callable[[list[str]], int], argv: list[str]) -> None:
+    """Run one command line's `main`; stop the demo with its exit code if it fails."""
     print(f"\n== {title}\n$ {command.__module__.rsplit('.', 1)[-1]} {' '.join(argv)}", flush=True)
     code = command(argv)
     if code != 0:
@@ -54,12 +85,14 @@ def _image_size(folder: Path) -> str:
     return f"{width} x {height}"
 
 
-def _write_datasets(out: Path, seed: int) -> tuple[Path, Path]:
+def write_datasets(run: DemoRun) -> None:
+    """The synthetic nuScenes (8 scenes: 6 mini_train, 2 mini_val) and AV2 (2 val logs), with
+    camera images rendered from their maps."""
     print("== writing synthetic datasets", flush=True)
     nuscenes = write_nuscenes(
-        out / "data" / "nuscenes",
+        run.out / "data" / "nuscenes",
         version=NUSCENES_VERSION,
-        seed=seed,
+        seed=run.seed,
         num_scenes=8,
         samples_per_scene=20,
         images=nuscenes_images.DEFAULT_IMAGES,
@@ -72,115 +105,150 @@ def _write_datasets(out: Path, seed: int) -> tuple[Path, Path]:
     logs = [
         SyntheticAv2Log(
             f"demo-log-{i:02d}",
-            seed=seed + i,
+            seed=run.seed + i,
             city=city,
             num_sweeps=30,
             images=av2_images.DEFAULT_IMAGES,
         )
         for i, city in enumerate(["PIT", "MIA"])
     ]
-    av2_split = write_av2_split(out / "data" / "av2", "val", logs)
+    av2_split = write_av2_split(run.out / "data" / "av2", "val", logs)
     side = av2_split / logs[0].log_id / "sensors" / "cameras" / "ring_side_left"
     print(
         f"Argoverse 2: {len(logs)} sensor logs at {av2_split}, seven rendered ring cameras "
         f"at 20 Hz ({_image_size(side)})"
     )
-    return nuscenes.root, av2_split.parent
+    run.paths["nuscenes_root"] = nuscenes.root
+    run.paths["av2_root"] = av2_split.parent
+
+
+def convert(run: DemoRun) -> None:
+    """Three caches: nuScenes mini_train and mini_val, AV2 val (sensor frames)."""
+    common = ["--workers", str(run.workers), "--overwrite"]
+    for split in ("mini_train", "mini_val"):
+        cache = run.out / "cache" / f"nuscenes-{split}"
+        root = str(run.paths["nuscenes_root"])
+        run_command(
+            f"prepare_nuscenes ({split})",
+            prepare_nuscenes.main,
+            ["--root", root, "--version", NUSCENES_VERSION, "--split", split]
+            + ["--out", str(cache), *common],
+        )
+        run.paths[f"nuscenes_{split.removeprefix('mini_')}"] = cache
+    cache = run.out / "cache" / "av2-val"
+    run_command(
+        "prepare_av2 (val, sensor frames)",
+        prepare_av2.main,
+        ["--root", str(run.paths["av2_root"]), "--split", "val", "--out", str(cache), *common],
+    )
+    run.paths["av2_val"] = cache
+
+
+def train(run: DemoRun) -> None:
+    """MapGR `cpu-small` from the cameras of mini_train, validated on mini_val; keeps the last
+    predictions."""
+    run_dir = run.out / "runs" / "mapgr"
+    run_command(
+        f"train_mapgr from the six synthetic cameras (preset {DEMO_PRESET}: "
+        f"{PRESETS[DEMO_PRESET].description}; demo options {' '.join(DEMO_TRAIN_OPTIONS)})",
+        train_mapgr.main,
+        ["--data", str(run.paths["nuscenes_train"]), "--val-data", str(run.paths["nuscenes_val"])]
+        + ["--out", str(run_dir), "--preset", DEMO_PRESET, "--steps", str(run.steps)]
+        + ["--seed", str(run.seed), "--threads", str(run.threads), "--overwrite"]
+        + ["--camera-root", str(run.paths["nuscenes_root"]), *DEMO_TRAIN_OPTIONS],
+    )
+    run.paths["run"] = run_dir
+    run.paths["predictions"] = sorted((run_dir / "predictions").glob("*.parquet"))[-1]
+
+
+def evaluate(run: DemoRun) -> None:
+    """Chamfer AP of the predictions on mini_val."""
+    metrics = run.out / "eval" / "nuscenes-mini_val.json"
+    metrics.parent.mkdir(parents=True, exist_ok=True)
+    run_command(
+        "evaluate_map",
+        evaluate_map.main,
+        ["--gt", str(run.paths["nuscenes_val"]), "--pred", str(run.paths["predictions"])]
+        + ["--json", str(metrics)],
+    )
+    run.paths["metrics"] = metrics
+
+
+def pictures(run: DemoRun) -> None:
+    """GT and predictions side by side (default score threshold), and one AV2 sample."""
+    folder = run.out / "pictures"
+    folder.mkdir(parents=True, exist_ok=True)
+    predicted = folder / f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png"
+    run_command(
+        "mapdata show (a nuScenes mini_val sample: GT and predictions side by side)",
+        show.main,
+        [str(run.paths["nuscenes_val"]), "--index", str(DEMO_PICTURE_INDEX)]
+        + ["--pred", str(run.paths["predictions"]), "--side-by-side", "--out", str(predicted)],
+    )
+    av2 = folder / "av2_val_0.png"
+    run_command(
+        "mapdata show (AV2 sample)",
+        show.main,
+        [str(run.paths["av2_val"]), "--index", "0", "--out", str(av2)],
+    )
+    run.paths["picture_predictions"] = predicted
+    run.paths["picture_av2"] = av2
+
+
+def maptr_round_trip(run: DemoRun) -> None:
+    """What a MapTR-family user does: the info pickle a MapTR config trains from, then the
+    model's results file (here written from the demo's predictions, in MapTR's format) back
+    into predictions and through `evaluate_map`: the same mAP as the direct evaluation."""
+    folder = run.out / "maptr"
+    gt = run.paths["nuscenes_val"]
+    infos = folder / "nuscenes_map_infos_mini_val.pkl"
+    folder.mkdir(parents=True, exist_ok=True)
+    run_command(
+        "export_maptr (the info pickle a MapTR config reads)",
+        export_maptr.main,
+        ["--cache", str(gt), "--root", str(run.paths["nuscenes_root"]), "--out", str(infos)]
+        + ["--no-progress"],
+    )
+    cache = MapCache(gt, columns=["sample_id"])
+    results = folder / "nuscmap_results.json"
+    write_maptr_results(
+        results, read_predictions(run.paths["predictions"]), "nuscenes", cache.config
+    )
+    print(f"\n== a MapTR-format results file of the demo's predictions\n{results}")
+    imported = folder / "predictions_from_maptr.parquet"
+    run_command(
+        "import_maptr_results",
+        import_maptr_results.main,
+        ["--results", str(results), "--gt", str(gt), "--out", str(imported)],
+    )
+    metrics = folder / "eval_from_maptr.json"
+    run_command(
+        "evaluate_map (the imported predictions)",
+        evaluate_map.main,
+        ["--gt", str(gt), "--pred", str(imported), "--json", str(metrics)],
+    )
+    run.paths.update(
+        maptr_infos=infos, maptr_results=results, maptr_predictions=imported, maptr_metrics=metrics
+    )
+
+
+# The demo's stages, in order; a stage reads the paths earlier ones left in `DemoRun.paths`.
+STAGES: tuple[tuple[str, Callable[[DemoRun], None]], ...] = (
+    ("datasets", write_datasets),
+    ("convert", convert),
+    ("train", train),
+    ("evaluate", evaluate),
+    ("pictures", pictures),
+    ("maptr", maptr_round_trip),
+)
 
 
 def run_demo(out: Path, steps: int, workers: int, seed: int, threads: int = 0) -> dict[str, Path]:
     """Run every stage; returns the paths a user looks at next."""
-    nuscenes_root, av2_root = _write_datasets(out, seed)
-    caches = {
-        "nuscenes_train": out / "cache" / "nuscenes-mini_train",
-        "nuscenes_val": out / "cache" / "nuscenes-mini_val",
-        "av2_val": out / "cache" / "av2-val",
-    }
-    common = ["--workers", str(workers), "--overwrite"]
-    for split in ("mini_train", "mini_val"):
-        _step(
-            f"prepare_nuscenes ({split})",
-            prepare_nuscenes.main,
-            [
-                "--root",
-                str(nuscenes_root),
-                "--version",
-                NUSCENES_VERSION,
-                "--split",
-                split,
-                "--out",
-                str(caches[f"nuscenes_{split.removeprefix('mini_')}"]),
-                *common,
-            ],
-        )
-    _step(
-        "prepare_av2 (val, sensor frames)",
-        prepare_av2.main,
-        ["--root", str(av2_root), "--split", "val", "--out", str(caches["av2_val"]), *common],
-    )
-    run_dir = out / "runs" / "mapgr"
-    _step(
-        f"train_mapgr from the six synthetic cameras (preset {DEMO_PRESET}: "
-        f"{PRESETS[DEMO_PRESET].description}; demo options {' '.join(DEMO_TRAIN_OPTIONS)})",
-        train_mapgr.main,
-        [
-            "--data",
-            str(caches["nuscenes_train"]),
-            "--val-data",
-            str(caches["nuscenes_val"]),
-            "--out",
-            str(run_dir),
-            "--preset",
-            DEMO_PRESET,
-            "--steps",
-            str(steps),
-            "--seed",
-            str(seed),
-            "--threads",
-            str(threads),
-            "--overwrite",
-            "--camera-root",
-            str(nuscenes_root),
-            *DEMO_TRAIN_OPTIONS,
-        ],
-    )
-    predictions = sorted((run_dir / "predictions").glob("*.parquet"))[-1]
-    metrics = out / "eval" / "nuscenes-mini_val.json"
-    metrics.parent.mkdir(parents=True, exist_ok=True)
-    _step(
-        "evaluate_map",
-        evaluate_map.main,
-        ["--gt", str(caches["nuscenes_val"]), "--pred", str(predictions), "--json", str(metrics)],
-    )
-    pictures = out / "pictures"
-    pictures.mkdir(parents=True, exist_ok=True)
-    _step(
-        "mapdata show (nuScenes val sample with predictions)",
-        show.main,
-        [
-            str(caches["nuscenes_val"]),
-            "--index",
-            str(DEMO_PICTURE_INDEX),
-            "--pred",
-            str(predictions),
-            "--score-threshold",
-            "0.1",
-            "--out",
-            str(pictures / f"nuscenes_val_{DEMO_PICTURE_INDEX}_pred.png"),
-        ],
-    )
-    _step(
-        "mapdata show (AV2 sample)",
-        show.main,
-        [str(caches["av2_val"]), "--index", "0", "--out", str(pictures / "av2_val_0.png")],
-    )
-    return {
-        **caches,
-        "run": run_dir,
-        "predictions": predictions,
-        "metrics": metrics,
-        "pictures": pictures,
-    }
+    run = DemoRun(out, steps, workers, seed, threads)
+    for _, stage in STAGES:
+        stage(run)
+    return run.paths
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -211,6 +279,9 @@ def main(argv: list[str] | None = None) -> int:
         "setting (deterministic, and faster on a busy machine) (default: %(default)s)",
     )
     args = parser.parse_args(argv)
+    if args.steps < 1 or args.workers < 1 or args.threads < 0:
+        print("mapdata demo: --steps and --workers must be >= 1, --threads >= 0", file=sys.stderr)
+        return 2
     start = time.perf_counter()
     try:
         paths = run_demo(args.out.resolve(), args.steps, args.workers, args.seed, args.threads)
@@ -218,14 +289,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"demo stopped: a step failed with exit code {stop.code}", file=sys.stderr)
         return int(stop.code or 1)
     result = json.loads(paths["metrics"].read_text())
+    via_maptr = json.loads(paths["maptr_metrics"].read_text())
     print("\n== where everything is")
     for name, path in paths.items():
-        print(f"  {name:16s} {path}")
+        print(f"  {name:20s} {path}")
     print(
         f"demo done in {time.perf_counter() - start:.0f} s: nuScenes mini_val "
         f"mAP_2 {result['mAP_2']:.3f}, mAP_1 {result['mAP_1']:.3f} after {args.steps} steps "
-        f"of the {DEMO_PRESET} preset from the camera images ({' '.join(DEMO_TRAIN_OPTIONS)}; "
-        "docs/mapgr.md has the paper-size schedule)"
+        f"of the {DEMO_PRESET} preset from the six camera images ({' '.join(DEMO_TRAIN_OPTIONS)}); "
+        f"through MapTR's results format: mAP_2 "
+        f"{via_maptr['mAP_2']:.3f} (docs/mapgr.md has the paper-size schedule)"
     )
     return 0
 

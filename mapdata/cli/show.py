@@ -46,6 +46,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--no-mask", action="store_true", help="leave out the mask tint (default: off)"
     )
+    parser.add_argument(
+        "--side-by-side",
+        action="store_true",
+        help="GT and predictions in two panels with metre axes (needs --pred) (default: off)",
+    )
     return parser
 
 
@@ -58,6 +63,9 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= args.scale <= 32:
         print(f"mapdata show: --scale must be in [1, 32], got {args.scale}", file=sys.stderr)
         return 2
+    if args.side_by_side and args.pred is None:
+        print("mapdata show: --side-by-side needs --pred FILE", file=sys.stderr)
+        return 2
     try:
         shown = show_sample(
             args.cache,
@@ -68,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
             score_threshold=args.score_threshold,
             scale=args.scale,
             show_mask=not args.no_mask,
+            side_by_side=args.side_by_side,
         )
     except InputError as error:
         print(f"mapdata show: {error}", file=sys.stderr)

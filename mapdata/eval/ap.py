@@ -1,4 +1,4 @@
-"""Pooled VOC-area average precision and the evaluation result (DESIGN.md JSON shape).
+"""Pooled VOC-area average precision and the evaluation result (docs/design.md, "Predictions file").
 
 The VOC area is the rule of both shipped protocols (MapTR's `mean_ap.average_precision` and
 StreamMapNet's `AP.average_precision`, mode 'area', compute it the same way).
@@ -74,7 +74,8 @@ class EvalResult:
         return self.mean_aps["mAP_2"]
 
     def to_json_dict(self) -> dict[str, Any]:
-        """The `evaluate_map --json` document of DESIGN.md, with the protocol applied."""
+        """The `evaluate_map --json` document (docs/design.md, "Predictions file"), with the
+        protocol applied."""
         return {
             "ap": {
                 name: {threshold_key(t): value for t, value in per_threshold.items()}

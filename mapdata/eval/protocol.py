@@ -111,5 +111,5 @@ def _pair(values: list[float]) -> tuple[float, float]:
     return width, height
 
 
-# The default protocol: GT_SPEC's (MapTR's) scoring, the same for every ROI.
+# The default protocol: docs/gt_rules.md's (MapTR's) scoring, the same for every ROI.
 MAPTR_SCORING = load_protocol("maptr").scoring((-30.0, -15.0, 30.0, 15.0))
