@@ -4,10 +4,10 @@ Writes a synthetic nuScenes dataset (official layout, loaded by the real devkit)
 synthetic Argoverse 2 split (sensor layout, read with the real av2 package), both with camera
 images rendered from their maps (`mapdata.synthetic.camera_render`), converts both
 with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`) from the six
-rendered nuScenes cameras with the demo's overrides (`DEMO_TRAIN_OPTIONS`), evaluates its predictions with `evaluate_map`, renders
-pictures with `mapdata show`, goes through the MapTR code base's files (`export_maptr`, a
-results file in MapTR's format, `import_maptr_results`, `evaluate_map`), and prints where
-everything is. Each stage is one entry of `STAGES` and calls the same functions as the
+rendered nuScenes cameras with the demo's overrides (`DEMO_TRAIN_OPTIONS`), evaluates its
+predictions with `evaluate_map`, renders pictures with `mapdata show`, goes through the MapTR
+code base's files (`export_maptr`, a results file in MapTR's format, `import_maptr_results`,
+`evaluate_map`), and prints where everything is. Each stage is one entry of `STAGES` and calls the same functions as the
 command lines.
 
 The trainer reads the camera images (`--input cameras`: a small image backbone and inverse
