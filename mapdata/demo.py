@@ -7,8 +7,8 @@ with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`)
 rendered nuScenes cameras with the demo's overrides (`DEMO_TRAIN_OPTIONS`), evaluates its
 predictions with `evaluate_map`, renders pictures with `mapdata show`, goes through the MapTR
 code base's files (`export_maptr`, a results file in MapTR's format, `import_maptr_results`,
-`evaluate_map`), and prints where everything is. Each stage is one entry of `STAGES` and calls the same functions as the
-command lines.
+`evaluate_map`), and prints where everything is. Each stage is one entry of `STAGES` and calls
+the same functions as the command lines.
 
 The trainer reads the camera images (`--input cameras`: a small image backbone and inverse
 perspective mapping of the ground plane onto the BEV, docs/mapgr.md); `--input mask`, a copy of
