@@ -3,16 +3,16 @@
 Writes a synthetic nuScenes dataset (official layout, loaded by the real devkit) and a
 synthetic Argoverse 2 split (sensor layout, read with the real av2 package), both with camera
 images rendered from their maps (`mapdata.synthetic.camera_render`), converts both
-with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`) with the demo's
-overrides (`DEMO_TRAIN_OPTIONS`), evaluates its predictions with `evaluate_map`, renders
-pictures with `mapdata show`, goes through the MapTR code base's files (`export_maptr`, a
-results file in MapTR's format, `import_maptr_results`, `evaluate_map`), and prints where
-everything is. Each stage is one entry of `STAGES` and calls the same functions as the
-command lines.
+with `prepare_nuscenes` / `prepare_av2`, trains MapGR's CPU preset (`cpu-small`) from the six
+rendered nuScenes cameras with the demo's overrides (`DEMO_TRAIN_OPTIONS`), evaluates its
+predictions with `evaluate_map`, renders pictures with `mapdata show`, goes through the MapTR
+code base's files (`export_maptr`, a results file in MapTR's format, `import_maptr_results`,
+`evaluate_map`), and prints where everything is. Each stage is one entry of `STAGES` and calls
+the same functions as the command lines.
 
-The bundled trainer reads a copy of the cached GT mask (`--no-degrade`: the clean copy), not
-camera images: it is a control that exercises decoder, losses, GRL, GRG and training, not a
-camera model (docs/mapgr.md).
+The trainer reads the camera images (`--input cameras`: a small image backbone and inverse
+perspective mapping of the ground plane onto the BEV, docs/mapgr.md); `--input mask`, a copy of
+the cached GT mask, stays the cheap control.
 """
 
 from __future__ import annotations
@@ -47,12 +47,12 @@ from mapdata.synthetic.nuscenes import write_nuscenes
 NUSCENES_VERSION = "v1.0-mini"
 # The MapGR preset the demo trains: small enough to learn visibly in minutes on a CPU.
 DEMO_PRESET = "cpu-small"
-# The demo's train_mapgr options over the preset (the ablation keeps the preset as it is): the
-# clean cached mask as input (the degradation's instance dropout teaches lines where the mask
-# shows none) and a lower peak lr (docs/mapgr.md, "The demo's training stage", says how both
-# were chosen and what the train-side hold-out confirmed).
-DEMO_TRAIN_OPTIONS = ("--no-degrade", "--lr", "1.5e-3")
-# Training steps: about four minutes of one core (docs/mapgr.md).
+# The demo's train_mapgr options over the preset: MapGR reads the rendered camera images
+# (`--input cameras`, at the preset's 1/4 of 640 x 360) with the peak lr chosen for this decoder
+# on the mask input (docs/mapgr.md, "The demo's training stage").
+DEMO_TRAIN_OPTIONS = ("--input", "cameras", "--lr", "1.5e-3")
+# Training steps: from the cameras the demo reaches mAP_2 0.353 on mini_val in about nine
+# minutes (docs/mapgr.md has the learning curve and the time).
 DEMO_STEPS = 1200
 # The nuScenes mini_val frame the demo pictures: one with pedestrian crossings.
 DEMO_PICTURE_INDEX = 20
@@ -145,17 +145,17 @@ def convert(run: DemoRun) -> None:
 
 
 def train(run: DemoRun) -> None:
-    """MapGR `cpu-small` on mini_train, validated on mini_val; keeps the last predictions."""
+    """MapGR `cpu-small` from the cameras of mini_train, validated on mini_val; keeps the last
+    predictions."""
     run_dir = run.out / "runs" / "mapgr"
     run_command(
-        f"train_mapgr (preset {DEMO_PRESET}: {PRESETS[DEMO_PRESET].description}; "
-        f"demo options {' '.join(DEMO_TRAIN_OPTIONS)}; input: a copy of the GT mask, "
-        "not cameras)",
+        f"train_mapgr from the six synthetic cameras (preset {DEMO_PRESET}: "
+        f"{PRESETS[DEMO_PRESET].description}; demo options {' '.join(DEMO_TRAIN_OPTIONS)})",
         train_mapgr.main,
         ["--data", str(run.paths["nuscenes_train"]), "--val-data", str(run.paths["nuscenes_val"])]
         + ["--out", str(run_dir), "--preset", DEMO_PRESET, "--steps", str(run.steps)]
         + ["--seed", str(run.seed), "--threads", str(run.threads), "--overwrite"]
-        + list(DEMO_TRAIN_OPTIONS),
+        + ["--camera-root", str(run.paths["nuscenes_root"]), *DEMO_TRAIN_OPTIONS],
     )
     run.paths["run"] = run_dir
     run.paths["predictions"] = sorted((run_dir / "predictions").glob("*.parquet"))[-1]
@@ -305,8 +305,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"demo done in {time.perf_counter() - start:.0f} s: nuScenes mini_val "
         f"mAP_2 {result['mAP_2']:.3f}, mAP_1 {result['mAP_1']:.3f} after {args.steps} steps "
-        f"of the {DEMO_PRESET} preset with {' '.join(DEMO_TRAIN_OPTIONS)}, reading a copy of "
-        f"the GT mask (not cameras); through MapTR's results format: mAP_2 "
+        f"of the {DEMO_PRESET} preset from the six camera images ({' '.join(DEMO_TRAIN_OPTIONS)}); "
+        f"through MapTR's results format: mAP_2 "
         f"{via_maptr['mAP_2']:.3f} (docs/mapgr.md has the paper-size schedule)"
     )
     return 0

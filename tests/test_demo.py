@@ -23,13 +23,14 @@ def test_demo_runs_every_stage_and_learns(
     assert "demo done in" in out and "where everything is" in out
     assert f"preset {DEMO_PRESET}" in out
     assert f"demo options {' '.join(DEMO_TRAIN_OPTIONS)}" in out
+    assert "train_mapgr from the six synthetic cameras" in out and "--input cameras" in out
     for name, frames in (("nuscenes-mini_train", 120), ("nuscenes-mini_val", 40), ("av2-val", 60)):
         assert len(MapCache(tmp_path / "cache" / name)) == frames
     metrics = json.loads((tmp_path / "eval" / "nuscenes-mini_val.json").read_text())
     assert metrics["num_samples"] == 40
     assert metrics["mAP_2"] >= 0.3, metrics
     config = json.loads((tmp_path / "runs" / "mapgr" / "metrics.json").read_text())["config"]
-    assert not any(config["degrade"].values()), config["degrade"]
+    assert config["model"]["input"] == "cameras" and not any(config["degrade"].values())
     # The MapTR round trip: the info pickle, a results file in MapTR's format, and the same AP
     # after importing it as after scoring the predictions directly.
     maptr = tmp_path / "maptr"
@@ -37,7 +38,7 @@ def test_demo_runs_every_stage_and_learns(
     assert json.loads((maptr / "nuscmap_results.json").read_text())["results"]
     via_maptr = json.loads((maptr / "eval_from_maptr.json").read_text())
     assert via_maptr["ap"] == metrics["ap"] and via_maptr["mAP_2"] == metrics["mAP_2"]
-    assert "through MapTR's results format" in out and "reading a copy of the GT mask" in out
+    assert "through MapTR's results format" in out and "from the six camera images" in out
     pictures = sorted(p.name for p in (tmp_path / "pictures").glob("*.png"))
     assert pictures == [
         "av2_val_0.png",

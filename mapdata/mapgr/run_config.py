@@ -61,6 +61,11 @@ class TrainConfig:
     stop_at: int = 0
     max_predictions: int = 50
     progress: bool = True
+    # Camera input (model.input == "cameras"): the images' scale of their recorded size (None:
+    # as recorded) and the dataset root their cached paths are relative to (None: the one the
+    # training cache's manifest records).
+    image_scale: float | None = None
+    camera_root: str | None = None
     model: ModelConfig = field(default_factory=ModelConfig)
     loss: LossConfig = field(default_factory=LossConfig)
     degrade: DegradeConfig = field(default_factory=DegradeConfig)
@@ -93,6 +98,8 @@ class TrainConfig:
             raise ValueError(f"--grad-clip must be >= 0 (0: no clipping), got {self.grad_clip}")
         if self.weight_decay < 0:
             raise ValueError(f"--weight-decay must be >= 0, got {self.weight_decay}")
+        if self.image_scale is not None and not 0 < self.image_scale <= 1:
+            raise ValueError(f"--image-scale must be in (0, 1], got {self.image_scale}")
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)

@@ -26,6 +26,7 @@ from mapdata.cache.sequence import SequenceSampler
 from mapdata.errors import InputError
 from mapdata.eval.frame_protocol import protocol_interval
 from mapdata.mapgr.bev import DEGRADED_MASK_KEY
+from mapdata.mapgr.camera_inputs import CameraInputs
 from mapdata.mapgr.checkpoint import (
     CHECKPOINT_NAME,
     METRICS_NAME,
@@ -115,13 +116,23 @@ def _generator(seed: int, stream: int, index: int, rank: int) -> torch.Generator
     return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
 
 
+def camera_inputs(config: TrainConfig) -> CameraInputs | None:
+    """What the data reads of the cameras (None for the mask input)."""
+    if config.model.input != "cameras":
+        return None
+    return CameraInputs(config.camera_root or "", config.image_scale)
+
+
 def add_degraded_mask(
     batch: dict[str, Any],
     roi: tuple[float, float, float, float],
     config: DegradeConfig,
     generator: torch.Generator,
 ) -> dict[str, Any]:
-    """The raster encoder's input: a degraded copy of the batch's cached mask."""
+    """The raster encoder's input: a degraded copy of the batch's cached mask (nothing for
+    the camera encoder, which does not read it)."""
+    if "images" in batch:
+        return batch
     degraded = degrade_masks(
         batch["mask"], batch["classes"], batch["points"], roi, config, generator
     )
@@ -190,7 +201,7 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
     out = Path(config.out)
     # Everything that can be checked is checked before step 1: the run directory, both caches
     # (the validation GT is read whole, so a bad value in it is found now, not mid-run).
-    train_data = CacheData(config.data, ordering=config.ordering)
+    train_data = CacheData(config.data, ordering=config.ordering, cameras=camera_inputs(config))
     train_data.batch([0])
     val_data = _open_validation(config)
     if val_data is not None:
@@ -209,10 +220,14 @@ def _train(config: TrainConfig, resume: bool, overwrite: bool) -> TrainResult:
         num_classes=len(train_data.config.classes),
     )
     config = replace(config, model=model)
+    if model.input == "cameras":  # the camera encoder reads no mask: record no degradation
+        config = replace(config, degrade=DegradeConfig.none())
     fingerprint = train_data.fingerprint()
 
     torch.manual_seed(config.seed)
-    model = build_model(config.model, train_data.mask_shape, train_data.mask_channels).to(device)
+    model = build_model(
+        config.model, train_data.mask_shape, train_data.mask_channels, train_data.roi
+    ).to(device)
     optimizer = torch.optim.AdamW(
         model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True
     )
@@ -364,7 +379,13 @@ def _open_validation(config: TrainConfig) -> CacheData | None:
     interval = config.val_interval
     if interval is None:
         interval = protocol_interval(CacheData(config.val_data).dataset_name)
-    return CacheData(config.val_data, interval, config.val_interval_scope, config.ordering)
+    return CacheData(
+        config.val_data,
+        interval,
+        config.val_interval_scope,
+        config.ordering,
+        cameras=camera_inputs(config),
+    )
 
 
 def _step_sampler(
