@@ -11,12 +11,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mapdata.cache.reader import MapCache
+from mapdata.cache.manifest import Manifest
 from mapdata.cache.torch import MapDataset
+from mapdata.cameras.config import CameraConfig
 from mapdata.errors import InputError
 from mapdata.eval import load_gt
 from mapdata.eval.evaluator import GTFrame
-from mapdata.mapgr.camera_inputs import CameraInputs, CameraReader
 from mapdata.types import GTConfig, MapSample
 
 
@@ -25,8 +25,9 @@ class CacheData:
 
     `interval` / `interval_scope` select frames as `MapCache` does; `ordering` is the read-time
     set of permutation-equivalent orderings the matcher chooses from ("maptr_v2" or "full").
-    `cameras`: also read every sample's camera images and calibration (`camera_inputs`); its
-    root None means the dataset root the manifest records.
+    `cameras`: also read every sample's camera images and calibration through the reader
+    (`MapDataset(cameras=...)`, docs/cameras.md); its root None means the dataset root the
+    manifest records.
     """
 
     def __init__(
@@ -35,13 +36,21 @@ class CacheData:
         interval: int = 1,
         interval_scope: str = "split",
         ordering: str = "maptr_v2",
-        cameras: CameraInputs | None = None,
+        cameras: CameraConfig | None = None,
     ) -> None:
         self.path = Path(path)
         self.interval = interval
         self.interval_scope = interval_scope
         if not (self.path / "manifest.json").is_file():
             raise InputError(self.path, None, "not a mapdata cache (no manifest.json)")
+        unrooted = cameras is not None and cameras.root is None
+        if unrooted and Manifest.load(self.path / "manifest.json").dataset_root is None:
+            raise InputError(
+                self.path,
+                None,
+                "the manifest records no dataset root for the camera images; give it "
+                "(train_mapgr --camera-root) or train with --input mask",
+            )
         self.dataset = MapDataset(
             self.path,
             interval=interval,
@@ -49,24 +58,11 @@ class CacheData:
             normalize=True,
             dims=2,
             ordering=ordering,
+            cameras=cameras,
         )
         if len(self.dataset) == 0:
             raise InputError(self.path, None, "the cache holds no samples")
         self._eval_gt: dict[str, GTFrame] | None = None
-        self.cameras: CameraReader | None = None
-        if cameras is not None:
-            root = cameras.root or self.dataset.cache.manifest.get("dataset_root")
-            if not root:
-                raise InputError(
-                    self.path,
-                    None,
-                    "the manifest records no dataset root for the camera images; give it "
-                    "(train_mapgr --camera-root) or train with --input mask",
-                )
-            inputs = CameraInputs(str(root), cameras.scale)
-            self.cameras = CameraReader(inputs, self.config.origin, self.path)
-            # The training columns leave the camera records out: a reader of every column.
-            self._records = MapCache(self.path, interval=interval, interval_scope=interval_scope)
 
     @property
     def dataset_name(self) -> str:
@@ -106,16 +102,14 @@ class CacheData:
         return digest.hexdigest()[:16]
 
     def sample(self, index: int) -> MapSample:
-        return self.dataset[index]
+        return self.dataset.cache[index]
 
     def batch(self, indices: Sequence[int]) -> dict[str, Any]:
         """The collated batch of these samples; the mask is required (GRL, raster encoder).
-        With cameras, also "images", "ego2img" and "ground_z" (`camera_inputs`)."""
+        With cameras, also the reader's camera keys ("images", "ego2img", "ground_z", ...)."""
         batch = self.dataset.collate(self.dataset.__getitems__(indices))
         if "mask" not in batch:
             raise InputError(self.path, batch["sample_id"][0], "the cache holds no BEV masks")
-        if self.cameras is not None:
-            batch.update(self.cameras.read(indices, self._records.__getitem__))
         return batch
 
     def eval_gt(self) -> dict[str, GTFrame]:

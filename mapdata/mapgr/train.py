@@ -23,10 +23,10 @@ from torch import nn
 from tqdm import tqdm
 
 from mapdata.cache.sequence import SequenceSampler
+from mapdata.cameras.config import CameraConfig
 from mapdata.errors import InputError
 from mapdata.eval.frame_protocol import protocol_interval
 from mapdata.mapgr.bev import DEGRADED_MASK_KEY
-from mapdata.mapgr.camera_inputs import CameraInputs
 from mapdata.mapgr.checkpoint import (
     CHECKPOINT_NAME,
     METRICS_NAME,
@@ -116,11 +116,13 @@ def _generator(seed: int, stream: int, index: int, rank: int) -> torch.Generator
     return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
 
 
-def camera_inputs(config: TrainConfig) -> CameraInputs | None:
-    """What the data reads of the cameras (None for the mask input)."""
+def camera_inputs(config: TrainConfig) -> CameraConfig | None:
+    """What the data reads of the cameras (None for the mask input): the recorded images
+    resized by `image_scale` (None: as recorded), from `camera_root` or the recorded root."""
     if config.model.input != "cameras":
         return None
-    return CameraInputs(config.camera_root or "", config.image_scale)
+    scale = 1.0 if config.image_scale is None else config.image_scale
+    return CameraConfig(scale=scale, root=config.camera_root or None)
 
 
 def add_degraded_mask(
