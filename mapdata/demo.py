@@ -51,7 +51,7 @@ DEMO_PRESET = "cpu-small"
 # (`--input cameras`, at the preset's 1/4 of 640 x 360) with the peak lr chosen for this decoder
 # on the mask input (docs/mapgr.md, "The demo's training stage").
 DEMO_TRAIN_OPTIONS = ("--input", "cameras", "--lr", "1.5e-3")
-# Training steps: from the cameras the demo reaches mAP_2 0.353 on mini_val in about nine
+# Training steps: from the cameras the demo reaches mAP_2 0.325 on mini_val in about nine
 # minutes (docs/mapgr.md has the learning curve and the time).
 DEMO_STEPS = 1200
 # The nuScenes mini_val frame the demo pictures: one with pedestrian crossings.
