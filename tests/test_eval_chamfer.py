@@ -98,3 +98,11 @@ def test_chunk_bound_is_tight_for_far_parallel_lines() -> None:
     x, y = xy([np.array([[0.0, 0.0], [20.0, 0.0]]), np.array([[0.0, 3.0], [20.0, 3.0]])])
     chunks = chamfer.chunk_boxes(x, y)
     assert chamfer.chunk_box_bound(chunks[:1], chunks[1:])[0] == pytest.approx(3.0)
+
+
+def test_a_length_that_underflows_keeps_the_line_s_own_ends() -> None:
+    # dx = 8.6e-276 squares to 0: the length is 0, yet the last point is the last vertex
+    # (found by hypothesis after the 3D resampling came in).
+    line = np.array([[8.624975656237148e-276, 0.0], [0.0, 0.0]])
+    points = resample_polylines([line])[0]
+    np.testing.assert_array_equal(points[[0, -1]], line[[0, -1]])

@@ -117,13 +117,15 @@ def resample_flat_coordinates(
         coordinates.append(vz)
         steps.append(step_z)
     # Exact endpoints, even for tiny lines (a zero-length line's last point is its first).
-    last = np.where(total > 0.0, ends, starts)
+    # x and y end on the last vertex (a length that underflows to 0 still has its own ends); z
+    # of a zero-length line stays the first vertex's, as shapely's `interpolate` gives.
+    last_z = np.where(total > 0.0, ends, starts)
     resampled = []
-    for coordinate, delta in zip(coordinates, steps, strict=True):
+    for axis, (coordinate, delta) in enumerate(zip(coordinates, steps, strict=True)):
         slope = np.where(moving, delta / safe_length, 0.0)
         offset = coordinate - arc * slope
         values = (offset[step] + target * slope[step]).reshape(shape)
         values[:, 0] = coordinate[starts]
-        values[:, -1] = coordinate[last]
+        values[:, -1] = coordinate[last_z if axis == 2 else ends]
         resampled.append(values)
     return tuple(resampled)
