@@ -6,12 +6,16 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from mapdata.errors import InputError
 from mapdata.viz.render import DEFAULT_SCALE, DEFAULT_SCORE_THRESHOLD, save_png
 from mapdata.viz.source import png_name, show_cameras, show_sample
 from mapdata.viz.tracks import DEFAULT_FRAMES, render_tracks, scene_window
+
+T = TypeVar("T")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -102,8 +106,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.cameras:
         return _show_cameras(args)
-    try:
-        shown = show_sample(
+    shown = _drawn(
+        lambda: show_sample(
             args.cache,
             args.out,
             sample_id=args.sample,
@@ -114,12 +118,9 @@ def main(argv: list[str] | None = None) -> int:
             show_mask=not args.no_mask,
             side_by_side=args.side_by_side,
         )
-    except InputError as error:
-        print(f"mapdata show: {error}", file=sys.stderr)
-        return 2
-    except OSError as error:
-        print(f"mapdata show: {error}", file=sys.stderr)
-        return 1
+    )
+    if isinstance(shown, int):
+        return shown
     if shown.predictions_missing:
         print(
             f"mapdata show: {args.pred} has no predictions for {shown.sample_id}", file=sys.stderr
@@ -128,9 +129,22 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _show_cameras(args: argparse.Namespace) -> int:
+def _drawn(draw: Callable[[], T]) -> T | int:
+    """`draw()`, or the exit code of its failure (bad input 2, a file it cannot write 1),
+    said in one line."""
     try:
-        shown = show_cameras(
+        return draw()
+    except InputError as error:
+        print(f"mapdata show: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"mapdata show: {error}", file=sys.stderr)
+        return 1
+
+
+def _show_cameras(args: argparse.Namespace) -> int:
+    shown = _drawn(
+        lambda: show_cameras(
             args.cache,
             args.out,
             sample_id=args.sample,
@@ -140,12 +154,9 @@ def _show_cameras(args: argparse.Namespace) -> int:
             root=args.root,
             show_mask=not args.no_mask,
         )
-    except InputError as error:
-        print(f"mapdata show: {error}", file=sys.stderr)
-        return 2
-    except OSError as error:
-        print(f"mapdata show: {error}", file=sys.stderr)
-        return 1
+    )
+    if isinstance(shown, int):
+        return shown
     if shown.predictions_missing:
         print(
             f"mapdata show: {args.pred} has no predictions for {shown.sample_id}", file=sys.stderr
@@ -179,17 +190,16 @@ def _show_tracks(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    try:
+
+    def draw() -> Path:
         samples, config = scene_window(args.cache, args.index or 0, args.tracks)
         image = render_tracks(samples, config, args.scale)
         out = args.out or Path(png_name(samples[0].sample_id).replace(".png", "_tracks.png"))
-        path = save_png(image, out)
-    except InputError as error:
-        print(f"mapdata show: {error}", file=sys.stderr)
-        return 2
-    except OSError as error:
-        print(f"mapdata show: {error}", file=sys.stderr)
-        return 1
+        return save_png(image, out)
+
+    path = _drawn(draw)
+    if isinstance(path, int):
+        return path
     print(path)
     return 0
 
