@@ -76,7 +76,7 @@ def run_one(
         out=str(directory),
         steps=args.steps,
         batch_size=preset.batch_size,
-        lr=preset.lr,
+        lr=args.lr if args.lr is not None else preset.lr,
         warmup_steps=preset.warmup_steps,
         seed=seed,
         val_every=args.val_every,
@@ -196,6 +196,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--av2-train", type=Path, help="an AV2 training cache (optional)")
     parser.add_argument("--av2-val", type=Path, help="its validation cache")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default: 1)")
+    parser.add_argument(
+        "--lr",
+        type=float,
+        default=None,
+        help=f"peak learning rate of every run (default: the {PRESET} preset's, "
+        f"{PRESETS[PRESET].lr}; the demo trains with 1.5e-3)",
+    )
     parser.add_argument(
         "--keep-in-memory",
         action="store_true",
