@@ -58,8 +58,8 @@ DEMO_PRESET = "cpu-small"
 # batches, 31-40 ms less CPU per step).
 DEMO_TRAIN_OPTIONS = ("--input", "cameras", "--lr", "1.5e-3", "--keep-in-memory")
 # Training steps: 1,200 reach mAP_2 0.325 on mini_val; a 1,000-step schedule reached only
-# 0.291, under the floor of 0.3, so the demo keeps 1,200 and takes about 8 minutes on two idle
-# cores, over its 7 (docs/mapgr.md has the time per stage, the profile and the learning curve).
+# 0.291, under the floor of 0.3, so the demo keeps 1,200: 6:41 on two idle cores, inside its 7
+# minutes (docs/mapgr.md has the time per stage, the profile and the learning curve).
 DEMO_STEPS = 1200
 # The nuScenes mini_val frame the demo pictures: one with pedestrian crossings.
 DEMO_PICTURE_INDEX = 20
