@@ -7,8 +7,10 @@ Writes a synthetic nuScenes dataset (one city-sized map, `--scale 9`: > 5,000 di
   * reference: the literal per-record loops of tests/reference/nuscenes.py plus the same
     `make_sample`, on a subset of the same samples,
 and prints samples/s per worker (median over repeats, CPU time of this process, and wall
-time) and the ratio. `--centerlines` writes the map with lane connectors and converts the four
-classes (the reference adds its literal rule 4, devkit + networkx, per sample).
+time) and the ratio. The indexed path is also timed with the track ids switched off (the GT
+alone, what the reference computes) and the track ids alone, on the same samples.
+`--centerlines` writes the map with lane connectors and converts the four classes (the
+reference adds its literal rule 4, devkit + networkx, per sample).
 Run: `PYTHONPATH=. OMP_NUM_THREADS=1 python scripts/bench_nuscenes.py [--centerlines]`.
 """
 
@@ -19,12 +21,14 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from unittest import mock
 
 from benchlib import bench_parser, medians, parse_args, run
 from nuscenes.map_expansion.map_api import NuScenesMap
 
-from mapdata.converters.nuscenes import NuScenesConverter
+from mapdata.converters.nuscenes import NuScenesConverter, scene
 from mapdata.converters.nuscenes.maps import load_map_index
+from mapdata.converters.track_ids import planar_world_lines, with_track_ids
 from mapdata.sample import make_sample
 from mapdata.synthetic.nuscenes import write_nuscenes
 from mapdata.types import ALL_CLASS_NAMES, CLASS_NAMES, GTConfig, MapClass, MapInstance, MapSample
@@ -101,6 +105,17 @@ def main(argv: list[str] | None = None) -> int:
 
         cpu, wall, count = rates(indexed, args.repeats)
         print(f"indexed:   {cpu:8.1f} samples/s CPU, {wall:8.1f} wall ({count} samples/run)")
+        with mock.patch.object(scene, "with_track_ids", lambda results, _lines: list(results)):
+            gt_cpu, gt_wall, _ = rates(indexed, args.repeats)
+        print(f"  GT alone (track ids off): {gt_cpu:8.1f} samples/s CPU, {gt_wall:8.1f} wall")
+        converted = [c.convert_task(task, frozenset()) for c, task in jobs]
+        lines = planar_world_lines(config.origin)
+
+        def track_ids() -> int:
+            return sum(len(with_track_ids(results, lines)) for results in converted)
+
+        ids_cpu, ids_wall, _ = rates(track_ids, args.repeats)
+        print(f"  track ids alone:          {ids_cpu:8.1f} samples/s CPU, {ids_wall:8.1f} wall")
 
         samples = [
             r for r in jobs[0][0].convert_task(jobs[0][1], frozenset()) if isinstance(r, MapSample)
