@@ -5,7 +5,8 @@ declares (scripts/benchlib.py): its `QUICK_ARGS` by default (`--full` keeps each
 defaults) and its `REPORT_ARGS` always, both read from the script's source without running it.
 A script that declares no QUICK_ARGS runs at its defaults, with a note. A script that is missing
 is reported and skipped; one that fails is reported with the end of its stderr, and the run
-exits 1. The file starts with the machine the numbers came from.
+exits 1. The file starts with the machine the numbers came from and ends with the recorded
+full-size results of `scripts/bench_scale.py` (`docs/scale_results.md`), quoted, not re-run.
 
     python scripts/bench_all.py [--out docs/benchmarks.md] [--full] [--only core eval ...]
 """
@@ -183,8 +184,22 @@ def as_markdown(output: str) -> list[str]:
     return lines
 
 
-def report(outcomes: list[Outcome], full: bool) -> str:
-    """The Markdown file: how it was made, the machine, then each benchmark's output."""
+def full_scale_section(results: Path) -> list[str]:
+    """The recorded full-size results of `scripts/bench_scale.py` (a Markdown file with their
+    table, commands and plot, `docs/scale_results.md`), quoted as they are: those runs take most
+    of an hour, so this script does not repeat them (its own `scale` section is the quick run)."""
+    if not results.is_file():
+        return []
+    text = results.read_text(encoding="utf-8").strip()
+    heading = f"## Full scale, recorded (`{shown(results)}`, not re-run by this script)"
+    # The results file's own headings (from "#") go under this section's "##".
+    body = [f"##{line}" if line.startswith("#") else line for line in text.splitlines()]
+    return [heading, "", *body, ""]
+
+
+def report(outcomes: list[Outcome], full: bool, scale_results: Path | None = None) -> str:
+    """The Markdown file: how it was made, the machine, then each benchmark's output, then
+    the recorded full-size results (`full_scale_section`)."""
     mode = "full (each script's defaults)" if full else "quick (smaller inputs; `--full` for more)"
     lines = [
         "# Benchmarks",
@@ -218,6 +233,8 @@ def report(outcomes: list[Outcome], full: bool) -> str:
                 "",
             ]
         lines += as_markdown(outcome.stdout)
+    if scale_results is not None:
+        lines += full_scale_section(scale_results)
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -232,6 +249,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", nargs="+", metavar="NAME", help="e.g. core eval")
     parser.add_argument("--timeout", type=float, default=1800.0, help="seconds per script")
     parser.add_argument("--scripts-dir", type=Path, default=ROOT / "scripts")
+    parser.add_argument(
+        "--scale-results",
+        type=Path,
+        default=ROOT / "docs" / "scale_results.md",
+        help="recorded full-size bench_scale results quoted at the end (default: %(default)s)",
+    )
     args = parser.parse_args(argv)
     try:
         benchmarks = discover(args.scripts_dir, args.only)
@@ -251,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         outcomes.append(outcome)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(report(outcomes, args.full), encoding="utf-8")
+    args.out.write_text(report(outcomes, args.full, args.scale_results), encoding="utf-8")
     ran = [o for o in outcomes if o.returncode is not None]
     failed = [o.name for o in ran if o.returncode != 0]
     missing = [o.name for o in outcomes if o.returncode is None]

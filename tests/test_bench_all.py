@@ -72,7 +72,8 @@ def test_quick_options_missing_and_failing_scripts(tmp_path: Path) -> None:
     fake(scripts, "cache", 'QUICK_ARGS = ("--num-samples", "1000")', code=3)
     fake(scripts, "zeta")  # not a known name: still run, after the known ones
     out = tmp_path / "docs" / "bench.md"
-    done = run_bench_all("--scripts-dir", scripts, "--out", out)
+    none = tmp_path / "no_scale_results.md"
+    done = run_bench_all("--scripts-dir", scripts, "--out", out, "--scale-results", none)
     assert done.returncode == 1, done.stderr
     assert "1 failed (cache)" in done.stdout
     assert "2 missing (av2, nuscenes)" in done.stdout
@@ -162,3 +163,27 @@ def test_quick_expands_to_the_quick_args_and_later_options_win() -> None:
     assert (args.samples, args.repeats) == (300, 5)
     args = benchlib.parse_args(parser, ["--quick", "--repeats", "1"], quick)
     assert (args.samples, args.repeats) == (60, 1)
+
+
+def test_the_recorded_full_scale_results_are_quoted_at_the_end(tmp_path: Path) -> None:
+    scripts = tmp_path / "scripts"
+    scripts.mkdir()
+    fake(scripts, "core", 'QUICK_ARGS = ("--samples", "60")')
+    results = tmp_path / "scale_results.md"
+    results.write_text("# Full size\n\n| dataset | wall s |\n|---|---:|\n| av2 | 343.5 |\n")
+    out = tmp_path / "bench.md"
+    done = run_bench_all(
+        "--scripts-dir", scripts, "--out", out, "--only", "core", "--scale-results", results
+    )
+    assert done.returncode == 0, done.stderr
+    text = out.read_text()
+    section = text.split("## Full scale, recorded")[1]
+    assert text.index("## core") < text.index("## Full scale, recorded")
+    assert "not re-run by this script" in section.splitlines()[0]
+    assert "### Full size" in section and "| av2 | 343.5 |" in section
+    missing = tmp_path / "absent.md"
+    done = run_bench_all(
+        "--scripts-dir", scripts, "--out", out, "--only", "core", "--scale-results", missing
+    )
+    assert done.returncode == 0, done.stderr
+    assert "Full scale, recorded" not in out.read_text()
