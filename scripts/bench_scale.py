@@ -398,6 +398,20 @@ def _fractions(text: str) -> list[Fraction]:
     return sizes
 
 
+def _plan(text: str) -> list[tuple[str, Fraction, str]]:
+    """`dataset:size:config,...` (e.g. `nuscenes:1:ray2,av2:1/4:local2`): runs in this order."""
+    plan = []
+    for item in text.split(","):
+        parts = item.strip().split(":")
+        if len(parts) != 3 or parts[0] not in DATASETS or parts[2] not in CONFIGS:
+            raise argparse.ArgumentTypeError(
+                f"bad run {item!r}: expected DATASET:SIZE:CONFIG with a dataset of "
+                f"{list(DATASETS)} and a config of {list(CONFIGS)}"
+            )
+        plan.append((parts[0], _fractions(parts[1])[0], parts[2]))
+    return plan
+
+
 def _default_masks() -> Path | None:
     fixtures = os.environ.get("MAPDATA_FIXTURES")
     path = Path(fixtures) / "nuscenes" / "maps" if fixtures else None
@@ -433,6 +447,13 @@ def main(argv: list[str] | None = None) -> int:
         type=_names(CONFIGS),
         default=list(CONFIGS),
         help="default: local1,local2,ray1,ray2",
+    )
+    parser.add_argument(
+        "--plan",
+        type=_plan,
+        default=None,
+        help="the runs as DATASET:SIZE:CONFIG,... in order, instead of every dataset x size x "
+        "config (e.g. nuscenes:1:local1,nuscenes:1:ray2)",
     )
     parser.add_argument(
         "--data",
@@ -473,30 +494,34 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or args.data / "results"
     out.mkdir(parents=True, exist_ok=True)
     runs: list[Run] = []
-    for dataset in args.datasets:
-        for size in args.sizes:
-            root = dataset_root(args, dataset, size)
-            for config in args.configs:
-                cache = args.data / "caches" / f"{dataset}-{size_label(size)}-{config}"
-                result = convert(dataset, root, cache, size, config, args.src)
-                caches = sorted(p for p in cache.iterdir() if p.is_dir()) if cache.is_dir() else []
-                same = [r for r in runs if (r.dataset, r.size) == (result.dataset, result.size)]
-                if not result.error and not any(r.read_samples_per_s for r in same):
-                    # the caches of every configuration hold the same samples: read one
-                    result.read_samples_per_s = read_rate(caches, args.read_samples)
-                    flat_dir = cache.with_name(cache.name + "-flat")
-                    result.flat_build_s = flat_build_seconds(caches, flat_dir)
-                    result.flat_read_samples_per_s = read_rate(caches, args.read_samples, flat_dir)
-                runs.append(result)
-                print(
-                    f"{dataset} {size} {config}: {result.samples} samples, "
-                    f"{result.wall_s:.1f} s, workers {result.worker_peak_mb} MB, "
-                    f"driver {result.driver_peak_mb:.0f} MB, load {result.load_after}"
-                    + (f"; FAILED: {result.error}" if result.error else ""),
-                    flush=True,
-                )
-                if result.read_samples_per_s is None:  # keep the cache that was read only
-                    shutil.rmtree(cache, ignore_errors=True)
+    plan = args.plan or [
+        (dataset, size, config)
+        for dataset in args.datasets
+        for size in args.sizes
+        for config in args.configs
+    ]
+    for dataset, size, config in plan:
+        root = dataset_root(args, dataset, size)
+        cache = args.data / "caches" / f"{dataset}-{size_label(size)}-{config}"
+        result = convert(dataset, root, cache, size, config, args.src)
+        caches = sorted(p for p in cache.iterdir() if p.is_dir()) if cache.is_dir() else []
+        same = [r for r in runs if (r.dataset, r.size) == (result.dataset, result.size)]
+        if not result.error and not any(r.read_samples_per_s for r in same):
+            # the caches of every configuration hold the same samples: read one
+            result.read_samples_per_s = read_rate(caches, args.read_samples)
+            flat_dir = cache.with_name(cache.name + "-flat")
+            result.flat_build_s = flat_build_seconds(caches, flat_dir)
+            result.flat_read_samples_per_s = read_rate(caches, args.read_samples, flat_dir)
+        runs.append(result)
+        print(
+            f"{dataset} {size} {config}: {result.samples} samples, "
+            f"{result.wall_s:.1f} s, workers {result.worker_peak_mb} MB, "
+            f"driver {result.driver_peak_mb:.0f} MB, load {result.load_after}"
+            + (f"; FAILED: {result.error}" if result.error else ""),
+            flush=True,
+        )
+        if result.read_samples_per_s is None:  # keep the cache that was read only
+            shutil.rmtree(cache, ignore_errors=True)
     (out / "scale.json").write_text(
         json.dumps([{**asdict(r), "samples_per_s": r.samples_per_s} for r in runs], indent=1)
     )

@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib.util
 import subprocess
 import sys
+from fractions import Fraction
 from pathlib import Path
 from types import ModuleType
 
@@ -77,3 +78,11 @@ def test_the_commands_of_one_run_are_folded_together() -> None:
     assert run.cpu_s == 59 and run.driver_cpu_s == 13 and sum(run.worker_cpu_s) == 46
     table = bench.markdown([run])
     assert table.count("\n") == 3 and "| nuscenes | 1/16 |" in table and "350, 300" in table
+
+
+def test_a_plan_lists_runs_in_order_and_refuses_unknown_names() -> None:
+    plan = bench._plan("nuscenes:1:local1, av2:1/4:ray2")
+    assert plan == [("nuscenes", Fraction(1), "local1"), ("av2", Fraction(1, 4), "ray2")]
+    for bad in ("nuscenes:1", "waymo:1:local1", "av2:1:local3"):
+        with pytest.raises(Exception, match="DATASET:SIZE:CONFIG"):
+            bench._plan(bad)
