@@ -41,8 +41,22 @@ def shard_tmp_path(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.tmp")
 
 
-def _sorted_samples(samples: Sequence[MapSample]) -> list[MapSample]:
-    return sorted(samples, key=lambda s: (s.scene_id, int(s.timestamp_ns), s.sample_id))
+def _rows_in_order(table: pa.Table) -> pa.Table:
+    """The table's rows sorted by (scene_id, timestamp_ns, sample_id), the order of a shard
+    (the same key as `mapdata.run.types.sample_order`); the table itself when they already
+    are (a converter's samples arrive in that order)."""
+    keys = list(
+        zip(
+            table.column("scene_id").to_pylist(),
+            table.column("timestamp_ns").to_pylist(),
+            table.column("sample_id").to_pylist(),
+            strict=True,
+        )
+    )
+    order = sorted(range(len(keys)), key=keys.__getitem__)
+    if all(i == j for i, j in enumerate(order)):
+        return table
+    return table.take(order)
 
 
 def write_table(path: str | Path, table: pa.Table, row_group_size: int) -> None:
@@ -69,28 +83,44 @@ def write_shard(
     *,
     row_group_size: int = DEFAULT_ROW_GROUP_SIZE,
 ) -> ShardInfo:
-    """Write one complete shard atomically and return its manifest entry.
-
-    Rows are sorted by (scene_id, timestamp_ns, sample_id). The file appears under `path` only
-    when complete; an existing file is never replaced (InputError instead).
-    """
+    """Write one complete shard of these samples (checked against the schema first)
+    atomically and return its manifest entry; see `write_table_shard`."""
     path = Path(path)
-    if not samples:
+    _check_shard(path, len(samples))
+    for sample in samples:
+        check_sample(sample, config, path)
+    return write_table_shard(path, samples_to_table(samples, config), row_group_size)
+
+
+def _check_shard(path: Path, num_rows: int) -> None:
+    if not num_rows:
         raise ValueError(f"{path}: a shard needs at least one sample")
     if shard_index(path.name) is None:
         raise ValueError(f"{path}: shard names must look like part-NNNNN.parquet")
-    for sample in samples:
-        check_sample(sample, config, path)
-    rows = _sorted_samples(samples)
-    ids = [s.sample_id for s in rows]
+
+
+def write_table_shard(
+    path: str | Path, table: pa.Table, row_group_size: int = DEFAULT_ROW_GROUP_SIZE
+) -> ShardInfo:
+    """Write one complete shard from rows of the shard schema (checked samples, as
+    `samples_to_table` makes them) atomically and return its manifest entry.
+
+    Rows are sorted by (scene_id, timestamp_ns, sample_id): the bytes depend on the rows
+    only, not on their arrival order or on how the table is chunked. The file appears under
+    `path` only when complete; an existing file is never replaced (InputError instead).
+    """
+    path = Path(path)
+    _check_shard(path, table.num_rows)
+    rows = _rows_in_order(table)
+    ids = rows.column("sample_id").to_pylist()
     if len(set(ids)) != len(ids):
         raise InputError(path, None, "the same sample_id occurs twice in one shard")
     tmp = shard_tmp_path(path)
-    write_table(tmp, samples_to_table(rows, config), row_group_size)
+    write_table(tmp, rows, row_group_size)
     fsync_file(tmp)
     info = ShardInfo(
         file=path.name,
-        num_rows=len(rows),
+        num_rows=len(ids),
         sha256=sha256_file(tmp),
         first_sample_id=ids[0],
         last_sample_id=ids[-1],

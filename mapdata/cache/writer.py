@@ -1,6 +1,7 @@
 """`CacheWriter`: the single-process writer that owns a cache directory and its manifest.
 
-It buffers samples into shards (`mapdata.cache.shards.write_shard`), resumes (`done_ids`),
+It buffers samples (one at a time, `add`, or as a worker's encoded table, `add_table`) into
+shards (`mapdata.cache.shards.write_table_shard`), resumes (`done_ids`),
 guards the cache's identity (GTConfig and source options, `mapdata.cache.identity`), records
 discards, and holds a lock so that two writers never share a directory. Each flush is a
 transaction: whatever exception lands at any of its writes, fsyncs or renames, the shard is
@@ -23,10 +24,11 @@ import pyarrow as pa
 
 import mapdata
 from mapdata.cache.directory import cache_files, done_ids_by_scene, remove_unlisted_files
+from mapdata.cache.encode import TableEncoder
 from mapdata.cache.identity import SourceValue, check_source_options
 from mapdata.cache.manifest import MANIFEST_NAME, Manifest, shard_file_name, shard_index
-from mapdata.cache.schema import check_sample
-from mapdata.cache.shards import DEFAULT_ROW_GROUP_SIZE, shard_tmp_path, write_shard
+from mapdata.cache.schema import cache_schema, check_sample, samples_to_table
+from mapdata.cache.shards import DEFAULT_ROW_GROUP_SIZE, shard_tmp_path, write_table_shard
 from mapdata.errors import InputError
 from mapdata.types import Discard, GTConfig, MapSample
 
@@ -95,8 +97,13 @@ class CacheWriter:
         self.shard_size = shard_size
         self.row_group_size = row_group_size
         self._manifest_path = self.out_dir / MANIFEST_NAME
-        self._buffer: list[MapSample] = []
-        self._buffer_ids: set[str] = set()
+        # The buffer, in arrival order: rows already in tables, then samples not yet in one
+        # (made into a table when a shard is written or a table arrives after them).
+        self._tables: list[pa.Table] = []
+        self._samples: list[MapSample] = []
+        self._buffer_ids: list[str] = []
+        self._buffer_scenes: list[str] = []
+        self._buffer_id_set: set[str] = set()
         self._written = 0
         self._skipped = 0
         self._shards_written = 0
@@ -197,7 +204,7 @@ class CacheWriter:
         if sample.sample_id in self._done:
             self._skipped += 1
             return
-        if sample.sample_id in self._buffer_ids:
+        if sample.sample_id in self._buffer_id_set:
             raise InputError(self.out_dir, sample.sample_id, "sample added twice in one run")
         if (sample.dataset, sample.split) != (self.dataset, self.split):
             raise InputError(
@@ -206,32 +213,82 @@ class CacheWriter:
                 f"sample is {sample.dataset}/{sample.split}, the cache {self.dataset}/{self.split}",
             )
         check_sample(sample, self.config, self.out_dir)
-        self._buffer.append(sample)
-        self._buffer_ids.add(sample.sample_id)
-        if len(self._buffer) >= self.shard_size:
+        self._samples.append(sample)
+        self._buffer_row(sample.sample_id, sample.scene_id)
+        if len(self._buffer_ids) >= self.shard_size:
             self.flush()
+
+    def table_encoder(self) -> TableEncoder:
+        """What a worker turns its samples into rows for `add_table` with (picklable)."""
+        return TableEncoder(self.config, self.dataset, self.split, str(self.out_dir))
+
+    def add_table(self, table: pa.Table) -> None:
+        """Buffer the rows of `table.encode(...)` of `table_encoder()` (samples it checked)
+        as `add` would each of its samples, in order: ids already cached are skipped, an id
+        already buffered is an error, a shard is written at every `shard_size` rows."""
+        self._check_open()
+        if not table.schema.equals(cache_schema(self.config)):
+            raise ValueError(f"{self.out_dir}: add_table needs rows of this cache's schema")
+        ids = table.column("sample_id").to_pylist()
+        if {*table.column("dataset").unique().to_pylist()} - {self.dataset} or {
+            *table.column("split").unique().to_pylist()
+        } - {self.split}:
+            raise ValueError(f"{self.out_dir}: add_table got rows of another dataset or split")
+        new = [i for i, sample_id in enumerate(ids) if sample_id not in self._done]
+        self._skipped += len(ids) - len(new)
+        if len(new) < len(ids):
+            table, ids = table.take(new), [ids[i] for i in new]
+        twice = next((i for i in ids if i in self._buffer_id_set), None)
+        if twice is not None:
+            raise InputError(self.out_dir, twice, "sample added twice in one run")
+        if not ids:
+            return
+        self._tables.extend(self._samples_as_tables())
+        self._tables.append(table)
+        for sample_id, scene_id in zip(ids, table.column("scene_id").to_pylist(), strict=True):
+            self._buffer_row(sample_id, scene_id)
+        while len(self._buffer_ids) >= self.shard_size:
+            self.flush()
+
+    def _buffer_row(self, sample_id: str, scene_id: str) -> None:
+        self._buffer_ids.append(sample_id)
+        self._buffer_scenes.append(scene_id)
+        self._buffer_id_set.add(sample_id)
+
+    def _samples_as_tables(self) -> list[pa.Table]:
+        """The buffered samples not yet in a table, as one (they leave `_samples`)."""
+        if not self._samples:
+            return []
+        table = samples_to_table(self._samples, self.config)
+        self._samples = []
+        return [table]
 
     def discard(self, d: Discard) -> None:
         """Record a discarded frame (per sample id, so a rerun never counts it twice)."""
         self._check_open()
-        if d.sample_id in self._done or d.sample_id in self._buffer_ids:
+        if d.sample_id in self._done or d.sample_id in self._buffer_id_set:
             raise InputError(self.out_dir, d.sample_id, "sample is both written and discarded")
         self._run_discards[d.sample_id] = d.reason
         self._manifest.discards[d.sample_id] = d.reason
 
     def flush(self) -> None:
-        """Write the buffered samples as one shard and list it in the manifest.
+        """Write the buffered samples (the first `shard_size` of them) as one shard and list
+        it in the manifest.
 
         A transaction: if anything raises, the shard counts as written exactly when the
         manifest on disk lists it; otherwise its files are removed and the buffer is kept (so
         `close` or a rerun writes it again, under the same name).
         """
         self._check_open()
-        if not self._buffer:
+        if not self._buffer_ids:
             return
+        self._tables.extend(self._samples_as_tables())
+        buffered = self._tables[0] if len(self._tables) == 1 else pa.concat_tables(self._tables)
+        self._tables = [buffered]
+        count = min(len(self._buffer_ids), self.shard_size)
         path = self.out_dir / shard_file_name(self._manifest.next_shard_index())
         try:
-            info = write_shard(path, self._buffer, self.config, row_group_size=self.row_group_size)
+            info = write_table_shard(path, buffered.slice(0, count), self.row_group_size)
         except BaseException:
             self._remove_unlisted_shard(path)
             raise
@@ -240,11 +297,11 @@ class CacheWriter:
             listed.save(self._manifest_path)
         except BaseException:
             if self._listed_on_disk(path.name):
-                self._commit(listed)
+                self._commit(listed, count)
             else:
                 self._remove_unlisted_shard(path)
             raise
-        self._commit(listed)
+        self._commit(listed, count)
 
     def _listed_on_disk(self, file_name: str) -> bool:
         """Whether the manifest on disk lists `file_name` (its save got as far as the rename)."""
@@ -261,16 +318,21 @@ class CacheWriter:
             with contextlib.suppress(OSError):
                 leftover.unlink(missing_ok=True)
 
-    def _commit(self, manifest: Manifest) -> None:
-        """The buffered samples are listed in `manifest` (saved): done, buffer cleared."""
+    def _commit(self, manifest: Manifest, count: int) -> None:
+        """The first `count` buffered rows are listed in `manifest` (saved): done, and out of
+        the buffer (whose rows are all in `_tables[0]` by now)."""
         self._manifest = manifest
-        for sample in self._buffer:
-            self._done.add(sample.sample_id)
-            self._done_by_scene.setdefault(sample.scene_id, set()).add(sample.sample_id)
-        self._written += len(self._buffer)
+        for sample_id, scene_id in zip(
+            self._buffer_ids[:count], self._buffer_scenes[:count], strict=True
+        ):
+            self._done.add(sample_id)
+            self._done_by_scene.setdefault(scene_id, set()).add(sample_id)
+            self._buffer_id_set.discard(sample_id)
+        self._written += count
         self._shards_written += 1
-        self._buffer.clear()
-        self._buffer_ids.clear()
+        rest = self._tables[0].slice(count)
+        self._tables = [rest] if rest.num_rows else []
+        del self._buffer_ids[:count], self._buffer_scenes[:count]
 
     def close(self) -> WriteSummary:
         """Flush the last partial shard, save the manifest, release the directory."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mapdata.cache.manifest import ShardInfo, shard_file_name
-from mapdata.cache.writer import write_shard
+from mapdata.cache.shards import write_shard
 from mapdata.errors import InputError
 from mapdata.run.types import Result, Task, TaskConverter, TaskFailure, failure_of, sample_order
 from mapdata.types import Discard, GTConfig, MapSample

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import traceback
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, TypeVar
+from typing import Any, Protocol, TypeVar, runtime_checkable
 
 from mapdata.errors import InputError
 from mapdata.types import Discard, MapSample
@@ -52,6 +52,24 @@ class SampleSink(Protocol):
     def add(self, sample: MapSample) -> None: ...
 
     def discard(self, discard: Discard) -> None: ...
+
+
+class SampleEncoder(Protocol):
+    """Turns a task's samples into the rows a TableSink takes, in the worker (picklable)."""
+
+    def encode(self, samples: Sequence[MapSample], discarded: Collection[str] = ()) -> Any:
+        """The samples as one table (InputError for a sample the sink would refuse)."""
+        ...
+
+
+@runtime_checkable
+class TableSink(SampleSink, Protocol):
+    """A sink that also takes a task's samples as one table encoded in the worker (the
+    CacheWriter): the local executor sends tables instead of MapSamples to such a sink."""
+
+    def table_encoder(self) -> SampleEncoder: ...
+
+    def add_table(self, table: Any) -> None: ...
 
 
 @dataclass(frozen=True)
