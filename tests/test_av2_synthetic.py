@@ -82,6 +82,31 @@ def test_sensor_frames_carry_seven_cameras_and_the_lidar_calibration(split_dir: 
         assert {MapClass.DIVIDER, MapClass.BOUNDARY} <= classes
 
 
+def test_sensor_timestamps_read_the_names_and_name_the_first_misnamed_file(
+    tmp_path: Path,
+) -> None:
+    for name in ("30.jpg", "100.jpg", "2.jpg", "7.jpeg", "notes.txt"):
+        (tmp_path / name).touch()
+    (tmp_path / "5.jpg").mkdir()  # a matching folder counts as glob("*.jpg") counted it
+    assert sensor_timestamps(tmp_path, ".jpg").tolist() == [2, 5, 30, 100]
+    assert sensor_timestamps(tmp_path / "absent", ".jpg").tolist() == []
+    for name in ("b-.jpg", "a.jpg"):
+        (tmp_path / name).touch()
+    with pytest.raises(InputError, match=r"/a\.jpg \[.*\]: file name is not a nanosecond"):
+        sensor_timestamps(tmp_path, ".jpg")
+
+
+def test_sensor_frame_paths_are_relative_to_the_dataset_root(split_dir: Path) -> None:
+    log_dir = write_av2_log(split_dir, SyntheticAv2Log("log-p", seed=4, num_sweeps=3))
+    root = split_dir.parent
+    for sample in convert(log_dir):
+        lidar = log_dir / "sensors" / "lidar" / f"{sample.timestamp_ns}.feather"
+        assert sample.lidar_path == lidar.relative_to(root).as_posix()
+        for camera in sample.cameras:
+            image = log_dir / "sensors" / "cameras" / camera.name / f"{camera.timestamp_ns}.jpg"
+            assert camera.path == image.relative_to(root).as_posix()
+
+
 def test_missing_images_are_counted_discards(split_dir: Path) -> None:
     spec = SyntheticAv2Log(
         "log-b",

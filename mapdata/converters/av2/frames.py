@@ -15,6 +15,7 @@ counts those sweeps and images: never silently.
 from __future__ import annotations
 
 import logging
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -173,16 +174,24 @@ def ego_from_lidar(calibration: Calibration | None) -> np.ndarray:
 
 
 def sensor_timestamps(folder: Path, suffix: str) -> np.ndarray:
-    """Sorted int64 timestamps from the `<timestamp_ns><suffix>` file names in `folder`."""
+    """Sorted int64 timestamps from the `<timestamp_ns><suffix>` file names in `folder` (the
+    first misnamed one, in name order, is an InputError). Names as strings, not Paths: a log
+    has thousands of images, and sorting Path objects cost more than the GT of a frame."""
     if not folder.is_dir():
         return np.zeros(0, np.int64)
-    stamps = []
-    for path in sorted(folder.glob(f"*{suffix}")):
-        stem = path.name[: -len(suffix)]
+    names = sorted(e.name for e in os.scandir(folder) if e.name.endswith(suffix))
+    stems = [name[: -len(suffix)] for name in names]
+    for name, stem in zip(names, stems, strict=True):
         if not stem.isdigit():
-            raise InputError(path, folder.name, "file name is not a nanosecond timestamp")
-        stamps.append(int(stem))
-    return np.array(sorted(stamps), dtype=np.int64)
+            raise InputError(folder / name, folder.name, "file name is not a nanosecond timestamp")
+    return np.array(sorted(int(stem) for stem in stems), dtype=np.int64)
+
+
+def _relative_posix(folder: Path, dataset_root: Path) -> str:
+    """`folder` relative to `dataset_root`, POSIX, ending in "/" ("" for the root itself), to
+    name the files inside it without a Path per file."""
+    relative = folder.relative_to(dataset_root).as_posix()
+    return "" if relative == "." else f"{relative}/"
 
 
 def nearest(sorted_ns: np.ndarray, query_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -270,6 +279,10 @@ def sensor_frames(
     frames: list[FrameSpec] = []
     discards: list[Discard] = []
     inexact_sweeps = inexact_images = 0
+    lidar_prefix = _relative_posix(lidar_dir, dataset_root)
+    camera_prefix = {
+        c: _relative_posix(log_dir / "sensors" / "cameras" / c, dataset_root) for c in RING_CAMERAS
+    }
     for k, sweep in enumerate(sweeps.tolist()):
         sample_id = f"{log_id}/{sweep}"
         if pose_gap[k] > POSE_TOLERANCE_NS:
@@ -284,11 +297,10 @@ def sensor_frames(
             inexact_images += int(image_inexact[k])
             stamp = int(stamps[k])
             intrinsics, width, height = calibration.cameras[camera]
-            path = log_dir / "sensors" / "cameras" / camera / f"{stamp}.jpg"
             records.append(
                 CameraRecord(
                     name=camera,
-                    path=path.relative_to(dataset_root).as_posix(),
+                    path=f"{camera_prefix[camera]}{stamp}.jpg",
                     timestamp_ns=stamp,
                     width=width,
                     height=height,
@@ -297,7 +309,7 @@ def sensor_frames(
                     ego2global=image_pose[k].copy(),
                 )
             )
-        lidar_path = (lidar_dir / f"{sweep}.feather").relative_to(dataset_root).as_posix()
+        lidar_path = f"{lidar_prefix}{sweep}.feather"
         frames.append(FrameSpec(sweep, sweep_pose[k].copy(), records, lidar_path))
     if inexact_sweeps or inexact_images:
         LOGGER.warning(
