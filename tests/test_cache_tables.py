@@ -6,6 +6,7 @@ import hashlib
 import pickle
 from pathlib import Path
 
+import pyarrow.parquet as pq
 import pytest
 
 from mapdata.cache.writer import CacheWriter
@@ -119,3 +120,26 @@ def test_a_sample_the_encoder_refuses_fails_the_run_as_the_writer_did(tmp_path: 
         tasks = [FakeTask("a", 3, dataset="other")]
         with pytest.raises(InputError, match=r"\[a/000\]: sample is other/val, the cache fake/val"):
             run_conversion(tasks, FakeConverter(), writer, RunOptions())
+
+
+def test_a_shard_that_fails_inside_a_table_loses_no_row(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    config = GTConfig()
+    samples = synthetic_samples(11, config, samples_per_scene=11)
+    real, calls = pq.write_table, []
+
+    def second_fails(*args: object, **kwargs: object) -> None:
+        calls.append(1)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+        real(*args, **kwargs)
+
+    monkeypatch.setattr(pq, "write_table", second_fails)
+    writer = CacheWriter(tmp_path / "c", config, *SPLIT, shard_size=4)
+    with pytest.raises(OSError, match="No space"):
+        writer.add_table(writer.table_encoder().encode(samples))
+    summary = writer.close()  # 7 rows still buffered: two shards, not one
+    assert (summary.written, summary.total_samples, summary.shards_written) == (11, 11, 3)
+    _write_one_by_one(tmp_path / "one", samples, config)
+    assert _shard_hashes(tmp_path / "c") == _shard_hashes(tmp_path / "one")

@@ -335,10 +335,12 @@ class CacheWriter:
         del self._buffer_ids[:count], self._buffer_scenes[:count]
 
     def close(self) -> WriteSummary:
-        """Flush the last partial shard, save the manifest, release the directory."""
+        """Flush what is buffered (the last partial shard; more than one shard's rows when a
+        flush inside `add_table` failed), save the manifest, release the directory."""
         if not self._closed:
             try:
-                self.flush()
+                while self._buffer_ids:
+                    self.flush()
                 self._manifest.save(self._manifest_path)
             finally:
                 self._closed = True
