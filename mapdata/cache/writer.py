@@ -223,9 +223,9 @@ class CacheWriter:
         return TableEncoder(self.config, self.dataset, self.split, str(self.out_dir))
 
     def add_table(self, table: pa.Table) -> None:
-        """Buffer the rows of `table.encode(...)` of `table_encoder()` (samples it checked)
-        as `add` would each of its samples, in order: ids already cached are skipped, an id
-        already buffered is an error, a shard is written at every `shard_size` rows."""
+        """Buffer the rows `table_encoder().encode(samples)` made (samples it checked), in
+        order, as `add` would each sample: ids already cached are skipped, an id already
+        buffered is an error, a shard is written at every `shard_size` rows."""
         self._check_open()
         if not table.schema.equals(cache_schema(self.config)):
             raise ValueError(f"{self.out_dir}: add_table needs rows of this cache's schema")
