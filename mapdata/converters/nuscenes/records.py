@@ -21,7 +21,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mapdata.converters.nuscenes.tables import CAMERAS, check_dataroot, iter_table, read_table
+from mapdata.converters.nuscenes.tables import (
+    CAMERAS,
+    RawSkip,
+    check_dataroot,
+    iter_table,
+    read_table,
+)
 from mapdata.errors import InputError
 
 LIDAR = "LIDAR_TOP"
@@ -37,6 +43,8 @@ _DATA_FIELDS = (
     "width",
     "height",
 )
+# Sweeps (is_key_frame false, null or absent: dropped below) are skipped before decoding.
+_SWEEPS = RawSkip("is_key_frame", lambda value: value in (None, "false", "null"))
 
 
 @dataclass(frozen=True)
@@ -103,7 +111,7 @@ def _key_frame_data(
     added), each sample's `data` filled in as the devkit does; sweeps are not kept."""
     path = table_root / "sample_data.json"
     kept: dict[str, dict[str, Any]] = {}
-    for record in iter_table(path):
+    for record in iter_table(path, _SWEEPS):
         if not record.get("is_key_frame"):
             continue
         calibration = _field(path, record, "calibrated_sensor_token")
@@ -130,7 +138,7 @@ def _poses(table_root: Path, wanted: set[str]) -> dict[str, dict[str, Any]]:
     """The ego_pose records whose tokens are `wanted` (token, rotation, translation)."""
     path = table_root / "ego_pose.json"
     poses = {}
-    for record in iter_table(path):
+    for record in iter_table(path, _unwanted_poses(wanted)):
         token = _field(path, record, "token")
         if token in wanted:
             poses[token] = {
@@ -139,6 +147,17 @@ def _poses(table_root: Path, wanted: set[str]) -> dict[str, dict[str, Any]]:
                 "translation": _field(path, record, "translation"),
             }
     return poses
+
+
+def _unwanted_poses(wanted: set[str]) -> RawSkip:
+    """ego_pose records to skip undecoded: a token that is a string not `wanted` (a record
+    without a token is decoded, so that it is reported)."""
+    return RawSkip("token", lambda raw: raw is not None and _plain_string(raw) not in wanted)
+
+
+def _plain_string(raw: str) -> str | None:
+    """The string a raw JSON value without escapes stands for; None for any other value."""
+    return raw[1:-1] if raw.startswith('"') else None
 
 
 def _scene_samples(scene: dict[str, Any], samples: dict[str, dict[str, Any]]) -> list[str]:

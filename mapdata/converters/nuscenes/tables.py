@@ -9,7 +9,8 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -91,14 +92,53 @@ def read_table(path: Path) -> list[dict[str, Any]]:
 _CHUNK = 1 << 24
 _LOOKAHEAD = 1 << 20  # refill before a record when fewer characters than this are left
 _WHITESPACE = re.compile(r"[ \t\n\r]*")
+_SEPARATOR = re.compile(r"[ \t\n\r]*,[ \t\n\r]*(?=\{)")  # between two records
 
 
-def iter_table(path: Path) -> Iterator[dict[str, Any]]:
+@dataclass(frozen=True)
+class RawSkip:
+    """Records to skip undecoded: those whose raw text shows that field `name` has a value the
+    caller would drop. `drops` gets the field's raw JSON text (a string with its quotes, a
+    number, true, false or null), or None when the record has no such field.
+
+    Only a plain flat record is judged from its text: one without a backslash, whose first
+    '}' is followed by a ',' and the next record's '{' and has an even number of quotes
+    before it (so it closes the record, which holds no nested object), naming the field at
+    most once, as a key with a plain value. Every other record (the table's last one among
+    them) is decoded and checked in full. Of a skipped record only that shape is checked,
+    not the JSON syntax inside it; the list's syntax between records is checked.
+    """
+
+    name: str
+    drops: Callable[[str | None], bool]
+
+    def skips(self, text: str, start: int, end: int) -> bool:
+        """Whether text[start:end + 1], from a record's '{' to the first '}' after it and
+        without a backslash, is a plain flat record to skip."""
+        key = f'"{self.name}"'
+        at = text.find(key, start, end)
+        if at < 0:
+            return text.count('"', start, end) % 2 == 0 and self.drops(None)
+        before = text.count('"', start, at)
+        if before % 2 or text.count('"', at, end) % 2 or text.find(key, at + 1, end) >= 0:
+            return False
+        value = _RAW_VALUE.match(text, at + len(key), end + 1)
+        return value is not None and self.drops(value.group(1))
+
+
+_RAW_VALUE = re.compile(
+    r'[ \t\n\r]*:[ \t\n\r]*("[^"\\\x00-\x1f]*"|true|false|null'
+    r"|-?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?(?:[eE][-+]?[0-9]+)?)[ \t\n\r]*[,}]"
+)
+
+
+def iter_table(path: Path, skip: RawSkip | None = None) -> Iterator[dict[str, Any]]:
     """The records of one table in file order, parsed in 16 M-character chunks; the same
-    errors as `read_table` (broken JSON, not a list, a record that is not an object)."""
+    errors as `read_table` (broken JSON, not a list, a record that is not an object).
+    With `skip`, the plain flat records it recognises as dropped are passed over undecoded."""
     try:
         with open(path, encoding="utf-8") as file:
-            yield from _ChunkedList(path, file).records()
+            yield from _ChunkedList(path, file).records(skip)
     except (OSError, UnicodeDecodeError) as error:
         raise InputError(path, None, f"unreadable table: {error}") from error
 
@@ -113,6 +153,7 @@ class _ChunkedList:
         self.pos = 0
         self.consumed = 0  # characters dropped from the front of the buffer
         self.eof = not self.buffer
+        self.escape = -1  # where the buffer's next backslash is, once looked for
 
     def _refill(self, grow: bool = False) -> bool:
         """Append the next chunk (dropping what was parsed; with `grow` as much as the buffer
@@ -127,6 +168,7 @@ class _ChunkedList:
         self.consumed += self.pos
         self.buffer = self.buffer[self.pos :] + more
         self.pos = 0
+        self.escape = -1
         return True
 
     def _invalid(self, message: str, pos: int) -> InputError:
@@ -158,7 +200,24 @@ class _ChunkedList:
                 if not self._refill(grow=True):
                     raise self._invalid(error.msg, error.pos) from None
 
-    def records(self) -> Iterator[dict[str, Any]]:
+    def _skip_records(self, skip: RawSkip) -> int:
+        """Pass over the records from the current position (a '{') on that `skip` skips, with
+        the separators between them; the number skipped (the position is then just after the
+        last one's '}'; 0: the record here is to be decoded, the position unchanged)."""
+        text, start, skipped = self.buffer, self.pos, 0
+        if self.escape < start:  # the buffer's next backslash: no record before it has one
+            found = text.find("\\", start)
+            self.escape = len(text) if found < 0 else found
+        while 0 <= (end := text.find("}", start)) < self.escape:
+            separator = _SEPARATOR.match(text, end + 1)
+            if separator is None or not skip.skips(text, start, end):
+                break
+            skipped += 1
+            self.pos = end + 1
+            start = separator.end()
+        return skipped
+
+    def records(self, skip: RawSkip | None = None) -> Iterator[dict[str, Any]]:
         if self._skip_whitespace() != "[":
             read_table(self.path)  # raises the error of a document that is not a list
             raise InputError(self.path, None, "a nuScenes table must be a JSON list of records")
@@ -170,7 +229,10 @@ class _ChunkedList:
                 if char != ",":
                     raise self._invalid("expected ',' or ']' after a record", self.pos)
                 self.pos += 1
-                self._skip_whitespace()
+                char = self._skip_whitespace()
+            if skip is not None and char == "{" and (skipped := self._skip_records(skip)):
+                index += skipped
+                continue
             record = self._value(scan)
             if not isinstance(record, dict):
                 raise InputError(
