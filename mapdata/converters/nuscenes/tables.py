@@ -6,6 +6,8 @@ a JSON list, broken JSON, a pose with a NaN or inf, a record pointing at a missi
 
 from __future__ import annotations
 
+import ast
+import importlib.util
 import json
 import math
 import re
@@ -59,15 +61,66 @@ def check_dataroot(root: str | Path, version: str) -> Path:
 
 
 def split_scene_names(split: str, version: str) -> list[str]:
-    """Official scene names of a split (nuscenes.utils.splits), checked against the version."""
+    """Official scene names of a split (the devkit's `create_splits_scenes()`), checked
+    against the version; read from the devkit's split lists without importing the devkit."""
     if split not in SPLITS:
         raise ValueError(f"unknown nuScenes split {split!r}; expected one of {SPLITS}")
     expected = {"train": "trainval", "val": "trainval", "test": "test"}.get(split, "mini")
     if not version.endswith(expected):
         raise ValueError(f"split {split!r} needs a *-{expected} version, got {version!r}")
-    from nuscenes.utils.splits import create_splits_scenes
+    return official_splits()[split]
 
-    return list(create_splits_scenes()[split])
+
+# How nuscenes/utils/splits.py defines `train` from its two list literals.
+_TRAIN = "list(sorted(set(train_detect + train_track)))"
+
+
+def official_splits(path: Path | None = None) -> dict[str, list[str]]:
+    """split -> scene names of every split in SPLITS, as `create_splits_scenes()` returns
+    them, from the module-level list literals of the devkit's `nuscenes/utils/splits.py`
+    (`path`: that file by default), parsed with `ast` and never executed: importing it
+    imports the whole devkit package (matplotlib, scikit-learn, ...), seconds per command.
+    InputError naming the file when it is missing or does not define the lists so."""
+    path = path or devkit_splits_file()
+    try:
+        module = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    except (OSError, UnicodeDecodeError, SyntaxError) as error:
+        raise InputError(path, None, f"cannot read the nuScenes split lists: {error}") from error
+    lists: dict[str, list[str]] = {}
+    train = None
+    for statement in module.body:
+        if not (
+            isinstance(statement, ast.Assign)
+            and len(statement.targets) == 1
+            and isinstance(statement.targets[0], ast.Name)
+        ):
+            continue
+        name = statement.targets[0].id
+        if name == "train":
+            train = ast.unparse(statement.value)
+        elif isinstance(statement.value, ast.List) and all(
+            isinstance(item, ast.Constant) and isinstance(item.value, str)
+            for item in statement.value.elts
+        ):
+            lists[name] = [item.value for item in statement.value.elts]  # type: ignore[union-attr]
+    if train != _TRAIN:
+        raise InputError(path, "train", f"expected train = {_TRAIN}, found {train}")
+    missing = [name for name in ("train_detect", "train_track", *SPLITS[1:]) if name not in lists]
+    if missing:
+        raise InputError(path, None, f"no list literal of scene names for {missing}")
+    lists["train"] = sorted(set(lists["train_detect"] + lists["train_track"]))
+    return {split: lists[split] for split in SPLITS}
+
+
+def devkit_splits_file() -> Path:
+    """The installed devkit's nuscenes/utils/splits.py, found without importing the package
+    (find_spec of a top-level name does not run its __init__)."""
+    spec = importlib.util.find_spec("nuscenes")
+    if spec is None or not spec.submodule_search_locations:
+        raise InputError(
+            "nuscenes/utils/splits.py", None, "not found: the nuscenes-devkit is not installed"
+        )
+    return Path(next(iter(spec.submodule_search_locations))) / "utils" / "splits.py"
 
 
 def read_table(path: Path) -> list[dict[str, Any]]:
