@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from mapdata.converters.nuscenes import tables
-from mapdata.converters.nuscenes.tables import SPLITS, official_splits, split_scene_names
+from mapdata.converters.nuscenes import tables, tracks
+from mapdata.converters.nuscenes.tables import SPLITS, official_split_lists, split_scene_names
 from mapdata.errors import InputError
 
 _VERSIONS = {
@@ -29,6 +29,16 @@ def test_equal_to_the_devkit(split: str) -> None:
     assert split_scene_names(split, _VERSIONS[split]) == list(create_splits_scenes()[split])
 
 
+@pytest.mark.parametrize("version", ["v1.0-trainval", "v1.0-mini", "v1.0-test"])
+def test_tracks_official_splits_equal_to_the_devkit(version: str) -> None:
+    """The split lists `list_tasks` hands to the split assignment (tracks.official_splits)."""
+    from nuscenes.utils.splits import create_splits_scenes
+
+    devkit = create_splits_scenes()
+    splits = tracks.official_splits(version)
+    assert splits and splits == {name: tuple(devkit[name]) for name in splits}
+
+
 def test_the_file_is_the_devkit_module() -> None:
     import nuscenes.utils.splits
 
@@ -39,7 +49,9 @@ def test_the_devkit_is_not_imported() -> None:
     code = (
         "import sys\n"
         "from mapdata.converters.nuscenes.tables import split_scene_names\n"
+        "from mapdata.converters.nuscenes.tracks import official_splits\n"
         "assert len(split_scene_names('val', 'v1.0-trainval')) == 150\n"
+        "assert len(official_splits('v1.0-trainval')['train']) == 700\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] in ('nuscenes', 'matplotlib')))\n"
     )
     done = subprocess.run(
@@ -65,7 +77,7 @@ def _splits_text(**replace: str) -> str:
 def test_a_splits_file_is_read_not_run(tmp_path: Path) -> None:
     path = tmp_path / "splits.py"
     path.write_text(_splits_text(test="raise SystemExit(3)\ntest = ['scene-0005']"))
-    splits = official_splits(path)
+    splits = official_split_lists(path)
     assert splits["train"] == ["scene-0001", "scene-0002", "scene-0003"]
     assert splits["test"] == ["scene-0005"]
     assert splits["mini_val"] == ["scene-0103"]
@@ -86,10 +98,10 @@ def test_unreadable_splits_file_is_named(
     path = tmp_path / "splits.py"
     path.write_text(_splits_text(**replace))
     with pytest.raises(InputError, match=r"splits\.py") as raised:
-        official_splits(path)
+        official_split_lists(path)
     assert problem in str(raised.value)
 
 
 def test_missing_splits_file_is_named(tmp_path: Path) -> None:
     with pytest.raises(InputError, match=r"nope\.py: cannot read"):
-        official_splits(tmp_path / "nope.py")
+        official_split_lists(tmp_path / "nope.py")

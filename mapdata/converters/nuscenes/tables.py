@@ -68,14 +68,14 @@ def split_scene_names(split: str, version: str) -> list[str]:
     expected = {"train": "trainval", "val": "trainval", "test": "test"}.get(split, "mini")
     if not version.endswith(expected):
         raise ValueError(f"split {split!r} needs a *-{expected} version, got {version!r}")
-    return official_splits()[split]
+    return official_split_lists()[split]
 
 
 # How nuscenes/utils/splits.py defines `train` from its two list literals.
 _TRAIN = "list(sorted(set(train_detect + train_track)))"
 
 
-def official_splits(path: Path | None = None) -> dict[str, list[str]]:
+def official_split_lists(path: Path | None = None) -> dict[str, list[str]]:
     """split -> scene names of every split in SPLITS, as `create_splits_scenes()` returns
     them, from the module-level list literals of the devkit's `nuscenes/utils/splits.py`
     (`path`: that file by default), parsed with `ast` and never executed: importing it

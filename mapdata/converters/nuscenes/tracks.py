@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from mapdata.converters.nuscenes.records import LIDAR, SceneRecords, read_scenes
+from mapdata.converters.nuscenes.tables import official_split_lists
 from mapdata.errors import InputError
 from mapdata.splits.tracks import Track
 
@@ -52,10 +53,9 @@ def scene_tracks(root: str, version: str) -> list[Track]:
 
 
 def official_splits(version: str) -> dict[str, tuple[str, ...]]:
-    """The devkit's scene lists of the splits a table version holds."""
-    from nuscenes.utils.splits import create_splits_scenes
-
-    scenes = create_splits_scenes()
+    """The devkit's scene lists of the splits a table version holds (read without importing
+    the devkit: `tables.official_split_lists`)."""
+    scenes = official_split_lists()
     kind = version.rsplit("-", 1)[-1]
     names = {"trainval": ("train", "val"), "mini": ("mini_train", "mini_val"), "test": ("test",)}
     return {split: tuple(scenes[split]) for split in names.get(kind, ())}
