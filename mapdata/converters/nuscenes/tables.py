@@ -165,18 +165,35 @@ class RawSkip:
     name: str
     drops: Callable[[str | None], bool]
 
-    def skips(self, text: str, start: int, end: int) -> bool:
-        """Whether text[start:end + 1], from a record's '{' to the first '}' after it and
-        without a backslash, is a plain flat record to skip."""
+    def skip_run(self, text: str, start: int, stop: int) -> tuple[int, int]:
+        """Pass over the plain flat records to skip from text[start] (a record's '{') on,
+        ending before `stop` (no backslash before it), and the separators between them: the
+        number skipped and the index just after the last one's '}'. One loop of str methods
+        per record (a few passes over its characters, no objects built), cheaper than
+        decoding it."""
         key = f'"{self.name}"'
-        at = text.find(key, start, end)
-        if at < 0:
-            return text.count('"', start, end) % 2 == 0 and self.drops(None)
-        before = text.count('"', start, at)
-        if before % 2 or text.count('"', at, end) % 2 or text.find(key, at + 1, end) >= 0:
-            return False
-        value = _RAW_VALUE.match(text, at + len(key), end + 1)
-        return value is not None and self.drops(value.group(1))
+        find, count, drops = text.find, text.count, self.drops
+        skipped, after = 0, start
+        while 0 <= (end := find("}", start)) < stop:
+            separator = _SEPARATOR.match(text, end + 1)
+            if separator is None:
+                break
+            at = find(key, start, end)
+            if at < 0:
+                if count('"', start, end) % 2 or not drops(None):
+                    break
+            else:
+                if count('"', start, at) % 2 or count('"', at, end) % 2:
+                    break
+                if find(key, at + 1, end) >= 0:
+                    break
+                value = _RAW_VALUE.match(text, at + len(key), end + 1)
+                if value is None or not drops(value.group(1)):
+                    break
+            skipped += 1
+            after = end + 1
+            start = separator.end()
+        return skipped, after
 
 
 _RAW_VALUE = re.compile(
@@ -257,17 +274,12 @@ class _ChunkedList:
         """Pass over the records from the current position (a '{') on that `skip` skips, with
         the separators between them; the number skipped (the position is then just after the
         last one's '}'; 0: the record here is to be decoded, the position unchanged)."""
-        text, start, skipped = self.buffer, self.pos, 0
-        if self.escape < start:  # the buffer's next backslash: no record before it has one
-            found = text.find("\\", start)
-            self.escape = len(text) if found < 0 else found
-        while 0 <= (end := text.find("}", start)) < self.escape:
-            separator = _SEPARATOR.match(text, end + 1)
-            if separator is None or not skip.skips(text, start, end):
-                break
-            skipped += 1
-            self.pos = end + 1
-            start = separator.end()
+        if self.escape < self.pos:  # the buffer's next backslash: no record before it has one
+            found = self.buffer.find("\\", self.pos)
+            self.escape = len(self.buffer) if found < 0 else found
+        skipped, after = skip.skip_run(self.buffer, self.pos, self.escape)
+        if skipped:
+            self.pos = after
         return skipped
 
     def records(self, skip: RawSkip | None = None) -> Iterator[dict[str, Any]]:
