@@ -163,7 +163,18 @@ def test_inside_of_a_skipped_record_is_not_checked(tmp_path: Path) -> None:
 
 
 def test_skip_on_a_custom_field(tmp_path: Path) -> None:
-    skip = RawSkip("kind", lambda raw: raw == '"sweep"')
+    skip = RawSkip("kind", frozenset(['"sweep"']), listed=True)
     path = tmp_path / "t.json"
     path.write_text('[{"kind": "sweep", "n": 1}, {"kind": "key", "n": 2}, {"n": 3}]')
     assert [r["n"] for r in iter_table(path, skip)] == [2, 3]
+
+
+def test_poses_of_a_number_token_are_all_decoded(tmp_path: Path) -> None:
+    """A wanted token that is not a string has no single raw form: no pose is skipped."""
+    table_root = tmp_path / "v1.0-mini"
+    table_root.mkdir()
+    (table_root / "ego_pose.json").write_text(
+        '[{"token": 5.0, "rotation": [1, 0, 0, 0], "translation": [0, 0, 0]}, {"token": "b"}]'
+    )
+    assert records._unwanted_poses({5, "b"}) is None
+    assert list(records._poses(table_root, {5})) == [5.0]

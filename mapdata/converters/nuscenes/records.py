@@ -44,7 +44,7 @@ _DATA_FIELDS = (
     "height",
 )
 # Sweeps (is_key_frame false, null or absent: dropped below) are skipped before decoding.
-_SWEEPS = RawSkip("is_key_frame", lambda value: value in (None, "false", "null"))
+_SWEEPS = RawSkip("is_key_frame", frozenset((None, "false", "null")), listed=True)
 
 
 @dataclass(frozen=True)
@@ -149,15 +149,13 @@ def _poses(table_root: Path, wanted: set[str]) -> dict[str, dict[str, Any]]:
     return poses
 
 
-def _unwanted_poses(wanted: set[str]) -> RawSkip:
-    """ego_pose records to skip undecoded: a token that is a string not `wanted` (a record
-    without a token is decoded, so that it is reported)."""
-    return RawSkip("token", lambda raw: raw is not None and _plain_string(raw) not in wanted)
-
-
-def _plain_string(raw: str) -> str | None:
-    """The string a raw JSON value without escapes stands for; None for any other value."""
-    return raw[1:-1] if raw.startswith('"') else None
+def _unwanted_poses(wanted: set[str]) -> RawSkip | None:
+    """ego_pose records to skip undecoded: a token that is a plain string not `wanted` (a
+    record without a token is decoded, so that it is reported). None (decode every record)
+    when a wanted token is not a string: its raw text is not one form."""
+    if not all(isinstance(token, str) for token in wanted):
+        return None
+    return RawSkip("token", frozenset((None, *(f'"{token}"' for token in wanted))), listed=False)
 
 
 def _scene_samples(scene: dict[str, Any], samples: dict[str, dict[str, Any]]) -> list[str]:

@@ -11,7 +11,7 @@ import importlib.util
 import json
 import math
 import re
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -151,8 +151,9 @@ _SEPARATOR = re.compile(r"[ \t\n\r]*,[ \t\n\r]*(?=\{)")  # between two records
 @dataclass(frozen=True)
 class RawSkip:
     """Records to skip undecoded: those whose raw text shows that field `name` has a value the
-    caller would drop. `drops` gets the field's raw JSON text (a string with its quotes, a
-    number, true, false or null), or None when the record has no such field.
+    caller would drop. The field's raw JSON text (a string with its quotes, a number, true,
+    false or null; None when the record has no such field) drops the record when it is in
+    `values` (`listed` true) or when it is not (`listed` false): no function call per record.
 
     Only a plain flat record is judged from its text: one without a backslash, whose first
     '}' is followed by a ',' and the next record's '{' and has an even number of quotes
@@ -163,7 +164,8 @@ class RawSkip:
     """
 
     name: str
-    drops: Callable[[str | None], bool]
+    values: frozenset[str | None]
+    listed: bool
 
     def skip_run(self, text: str, start: int, stop: int) -> tuple[int, int]:
         """Pass over the plain flat records to skip from text[start] (a record's '{') on,
@@ -172,7 +174,7 @@ class RawSkip:
         per record (a few passes over its characters, no objects built), cheaper than
         decoding it."""
         key = f'"{self.name}"'
-        find, count, drops = text.find, text.count, self.drops
+        find, count, values, listed = text.find, text.count, self.values, self.listed
         skipped, after = 0, start
         while 0 <= (end := find("}", start)) < stop:
             separator = _SEPARATOR.match(text, end + 1)
@@ -180,7 +182,7 @@ class RawSkip:
                 break
             at = find(key, start, end)
             if at < 0:
-                if count('"', start, end) % 2 or not drops(None):
+                if count('"', start, end) % 2 or (None in values) is not listed:
                     break
             else:
                 if count('"', start, at) % 2 or count('"', at, end) % 2:
@@ -188,7 +190,7 @@ class RawSkip:
                 if find(key, at + 1, end) >= 0:
                     break
                 value = _RAW_VALUE.match(text, at + len(key), end + 1)
-                if value is None or not drops(value.group(1)):
+                if value is None or (value.group(1) in values) is not listed:
                     break
             skipped += 1
             after = end + 1
