@@ -21,7 +21,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mapdata.converters.nuscenes.tables import CAMERAS, check_dataroot, iter_table, read_table
+from mapdata.converters.nuscenes.tables import (
+    CAMERAS,
+    RawSkip,
+    check_dataroot,
+    iter_table,
+    read_table,
+)
 from mapdata.errors import InputError
 
 LIDAR = "LIDAR_TOP"
@@ -37,6 +43,8 @@ _DATA_FIELDS = (
     "width",
     "height",
 )
+# Sweeps (is_key_frame false, null or absent: dropped below) are skipped before decoding.
+_SWEEPS = RawSkip("is_key_frame", frozenset((None, "false", "null")), listed=True)
 
 
 @dataclass(frozen=True)
@@ -103,7 +111,7 @@ def _key_frame_data(
     added), each sample's `data` filled in as the devkit does; sweeps are not kept."""
     path = table_root / "sample_data.json"
     kept: dict[str, dict[str, Any]] = {}
-    for record in iter_table(path):
+    for record in iter_table(path, _SWEEPS):
         if not record.get("is_key_frame"):
             continue
         calibration = _field(path, record, "calibrated_sensor_token")
@@ -130,7 +138,7 @@ def _poses(table_root: Path, wanted: set[str]) -> dict[str, dict[str, Any]]:
     """The ego_pose records whose tokens are `wanted` (token, rotation, translation)."""
     path = table_root / "ego_pose.json"
     poses = {}
-    for record in iter_table(path):
+    for record in iter_table(path, _unwanted_poses(wanted)):
         token = _field(path, record, "token")
         if token in wanted:
             poses[token] = {
@@ -139,6 +147,15 @@ def _poses(table_root: Path, wanted: set[str]) -> dict[str, dict[str, Any]]:
                 "translation": _field(path, record, "translation"),
             }
     return poses
+
+
+def _unwanted_poses(wanted: set[str]) -> RawSkip | None:
+    """ego_pose records to skip undecoded: a token that is a plain string not `wanted` (a
+    record without a token is decoded, so that it is reported). None (decode every record)
+    when a wanted token is not a string: its raw text is not one form."""
+    if not all(isinstance(token, str) for token in wanted):
+        return None
+    return RawSkip("token", frozenset((None, *(f'"{token}"' for token in wanted))), listed=False)
 
 
 def _scene_samples(scene: dict[str, Any], samples: dict[str, dict[str, Any]]) -> list[str]:

@@ -6,10 +6,13 @@ a JSON list, broken JSON, a pose with a NaN or inf, a record pointing at a missi
 
 from __future__ import annotations
 
+import ast
+import importlib.util
 import json
 import math
 import re
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -58,15 +61,66 @@ def check_dataroot(root: str | Path, version: str) -> Path:
 
 
 def split_scene_names(split: str, version: str) -> list[str]:
-    """Official scene names of a split (nuscenes.utils.splits), checked against the version."""
+    """Official scene names of a split (the devkit's `create_splits_scenes()`), checked
+    against the version; read from the devkit's split lists without importing the devkit."""
     if split not in SPLITS:
         raise ValueError(f"unknown nuScenes split {split!r}; expected one of {SPLITS}")
     expected = {"train": "trainval", "val": "trainval", "test": "test"}.get(split, "mini")
     if not version.endswith(expected):
         raise ValueError(f"split {split!r} needs a *-{expected} version, got {version!r}")
-    from nuscenes.utils.splits import create_splits_scenes
+    return official_split_lists()[split]
 
-    return list(create_splits_scenes()[split])
+
+# How nuscenes/utils/splits.py defines `train` from its two list literals.
+_TRAIN = "list(sorted(set(train_detect + train_track)))"
+
+
+def official_split_lists(path: Path | None = None) -> dict[str, list[str]]:
+    """split -> scene names of every split in SPLITS, as `create_splits_scenes()` returns
+    them, from the module-level list literals of the devkit's `nuscenes/utils/splits.py`
+    (`path`: that file by default), parsed with `ast` and never executed: importing it
+    imports the whole devkit package (matplotlib, scikit-learn, ...), seconds per command.
+    InputError naming the file when it is missing or does not define the lists so."""
+    path = path or devkit_splits_file()
+    try:
+        module = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    except (OSError, UnicodeDecodeError, SyntaxError) as error:
+        raise InputError(path, None, f"cannot read the nuScenes split lists: {error}") from error
+    lists: dict[str, list[str]] = {}
+    train = None
+    for statement in module.body:
+        if not (
+            isinstance(statement, ast.Assign)
+            and len(statement.targets) == 1
+            and isinstance(statement.targets[0], ast.Name)
+        ):
+            continue
+        name = statement.targets[0].id
+        if name == "train":
+            train = ast.unparse(statement.value)
+        elif isinstance(statement.value, ast.List) and all(
+            isinstance(item, ast.Constant) and isinstance(item.value, str)
+            for item in statement.value.elts
+        ):
+            lists[name] = [item.value for item in statement.value.elts]  # type: ignore[union-attr]
+    if train != _TRAIN:
+        raise InputError(path, "train", f"expected train = {_TRAIN}, found {train}")
+    missing = [name for name in ("train_detect", "train_track", *SPLITS[1:]) if name not in lists]
+    if missing:
+        raise InputError(path, None, f"no list literal of scene names for {missing}")
+    lists["train"] = sorted(set(lists["train_detect"] + lists["train_track"]))
+    return {split: lists[split] for split in SPLITS}
+
+
+def devkit_splits_file() -> Path:
+    """The installed devkit's nuscenes/utils/splits.py, found without importing the package
+    (find_spec of a top-level name does not run its __init__)."""
+    spec = importlib.util.find_spec("nuscenes")
+    if spec is None or not spec.submodule_search_locations:
+        raise InputError(
+            "nuscenes/utils/splits.py", None, "not found: the nuscenes-devkit is not installed"
+        )
+    return Path(next(iter(spec.submodule_search_locations))) / "utils" / "splits.py"
 
 
 def read_table(path: Path) -> list[dict[str, Any]]:
@@ -91,14 +145,72 @@ def read_table(path: Path) -> list[dict[str, Any]]:
 _CHUNK = 1 << 24
 _LOOKAHEAD = 1 << 20  # refill before a record when fewer characters than this are left
 _WHITESPACE = re.compile(r"[ \t\n\r]*")
+_SEPARATOR = re.compile(r"[ \t\n\r]*,[ \t\n\r]*(?=\{)")  # between two records
 
 
-def iter_table(path: Path) -> Iterator[dict[str, Any]]:
+@dataclass(frozen=True)
+class RawSkip:
+    """Records to skip undecoded: those whose raw text shows that field `name` has a value the
+    caller would drop. The field's raw JSON text (a string with its quotes, a number, true,
+    false or null; None when the record has no such field) drops the record when it is in
+    `values` (`listed` true) or when it is not (`listed` false): no function call per record.
+
+    Only a plain flat record is judged from its text: one without a backslash, whose first
+    '}' is followed by a ',' and the next record's '{' and has an even number of quotes
+    before it (so it closes the record, which holds no nested object), naming the field at
+    most once, as a key with a plain value. Every other record (the table's last one among
+    them) is decoded and checked in full. Of a skipped record only that shape is checked,
+    not the JSON syntax inside it; the list's syntax between records is checked.
+    """
+
+    name: str
+    values: frozenset[str | None]
+    listed: bool
+
+    def skip_run(self, text: str, start: int, stop: int) -> tuple[int, int]:
+        """Pass over the plain flat records to skip from text[start] (a record's '{') on,
+        ending before `stop` (no backslash before it), and the separators between them: the
+        number skipped and the index just after the last one's '}'. One loop of str methods
+        per record (a few passes over its characters, no objects built), cheaper than
+        decoding it."""
+        key = f'"{self.name}"'
+        find, count, values, listed = text.find, text.count, self.values, self.listed
+        skipped, after = 0, start
+        while 0 <= (end := find("}", start)) < stop:
+            separator = _SEPARATOR.match(text, end + 1)
+            if separator is None:
+                break
+            at = find(key, start, end)
+            if at < 0:
+                if count('"', start, end) % 2 or (None in values) is not listed:
+                    break
+            else:
+                if count('"', start, at) % 2 or count('"', at, end) % 2:
+                    break
+                if find(key, at + 1, end) >= 0:
+                    break
+                value = _RAW_VALUE.match(text, at + len(key), end + 1)
+                if value is None or (value.group(1) in values) is not listed:
+                    break
+            skipped += 1
+            after = end + 1
+            start = separator.end()
+        return skipped, after
+
+
+_RAW_VALUE = re.compile(
+    r'[ \t\n\r]*:[ \t\n\r]*("[^"\\\x00-\x1f]*"|true|false|null'
+    r"|-?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?(?:[eE][-+]?[0-9]+)?)[ \t\n\r]*[,}]"
+)
+
+
+def iter_table(path: Path, skip: RawSkip | None = None) -> Iterator[dict[str, Any]]:
     """The records of one table in file order, parsed in 16 M-character chunks; the same
-    errors as `read_table` (broken JSON, not a list, a record that is not an object)."""
+    errors as `read_table` (broken JSON, not a list, a record that is not an object).
+    With `skip`, the plain flat records it recognises as dropped are passed over undecoded."""
     try:
         with open(path, encoding="utf-8") as file:
-            yield from _ChunkedList(path, file).records()
+            yield from _ChunkedList(path, file).records(skip)
     except (OSError, UnicodeDecodeError) as error:
         raise InputError(path, None, f"unreadable table: {error}") from error
 
@@ -113,6 +225,7 @@ class _ChunkedList:
         self.pos = 0
         self.consumed = 0  # characters dropped from the front of the buffer
         self.eof = not self.buffer
+        self.escape = -1  # where the buffer's next backslash is, once looked for
 
     def _refill(self, grow: bool = False) -> bool:
         """Append the next chunk (dropping what was parsed; with `grow` as much as the buffer
@@ -127,6 +240,7 @@ class _ChunkedList:
         self.consumed += self.pos
         self.buffer = self.buffer[self.pos :] + more
         self.pos = 0
+        self.escape = -1
         return True
 
     def _invalid(self, message: str, pos: int) -> InputError:
@@ -158,7 +272,19 @@ class _ChunkedList:
                 if not self._refill(grow=True):
                     raise self._invalid(error.msg, error.pos) from None
 
-    def records(self) -> Iterator[dict[str, Any]]:
+    def _skip_records(self, skip: RawSkip) -> int:
+        """Pass over the records from the current position (a '{') on that `skip` skips, with
+        the separators between them; the number skipped (the position is then just after the
+        last one's '}'; 0: the record here is to be decoded, the position unchanged)."""
+        if self.escape < self.pos:  # the buffer's next backslash: no record before it has one
+            found = self.buffer.find("\\", self.pos)
+            self.escape = len(self.buffer) if found < 0 else found
+        skipped, after = skip.skip_run(self.buffer, self.pos, self.escape)
+        if skipped:
+            self.pos = after
+        return skipped
+
+    def records(self, skip: RawSkip | None = None) -> Iterator[dict[str, Any]]:
         if self._skip_whitespace() != "[":
             read_table(self.path)  # raises the error of a document that is not a list
             raise InputError(self.path, None, "a nuScenes table must be a JSON list of records")
@@ -170,7 +296,10 @@ class _ChunkedList:
                 if char != ",":
                     raise self._invalid("expected ',' or ']' after a record", self.pos)
                 self.pos += 1
-                self._skip_whitespace()
+                char = self._skip_whitespace()
+            if skip is not None and char == "{" and (skipped := self._skip_records(skip)):
+                index += skipped
+                continue
             record = self._value(scan)
             if not isinstance(record, dict):
                 raise InputError(
