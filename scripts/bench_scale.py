@@ -388,6 +388,17 @@ def plot(runs: list[Run], path: Path) -> None:
     plt.close(figure)
 
 
+def write_results(runs: list[Run], out: Path) -> str:
+    """scale.json, scale.md and scale.png of the runs so far in `out`; returns the table."""
+    (out / "scale.json").write_text(
+        json.dumps([{**asdict(r), "samples_per_s": r.samples_per_s} for r in runs], indent=1)
+    )
+    table = markdown(runs)
+    (out / "scale.md").write_text(table)
+    plot(runs, out / "scale.png")
+    return table
+
+
 def _fractions(text: str) -> list[Fraction]:
     try:
         sizes = [Fraction(v) for v in text.split(",") if v]
@@ -522,12 +533,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         if result.read_samples_per_s is None:  # keep the cache that was read only
             shutil.rmtree(cache, ignore_errors=True)
-    (out / "scale.json").write_text(
-        json.dumps([{**asdict(r), "samples_per_s": r.samples_per_s} for r in runs], indent=1)
-    )
-    table = markdown(runs)
-    (out / "scale.md").write_text(table)
-    plot(runs, out / "scale.png")
+        table = write_results(runs, out)  # after every run: an interrupted plan keeps its runs
     print(table)
     print(f"results in {out}/scale.json, scale.md, scale.png")
     failed = [f"{r.dataset} {r.size} {r.config}" for r in runs if r.error]
