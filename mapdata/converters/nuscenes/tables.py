@@ -319,16 +319,23 @@ def pose_matrix(record: dict[str, Any], table: Path) -> np.ndarray:
     translation that is not 3 finite numbers.
     """
     rotation, translation = record["rotation"], record["translation"]
-    norm = math.sqrt(sum(v * v for v in rotation)) if len(rotation) == 4 else 0.0
+    norm = 0.0
+    if len(rotation) == 4:
+        qw, qx, qy, qz = rotation
+        norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)  # summed left to right
     finite = len(translation) == 3 and all(math.isfinite(v) for v in translation)
     if not math.isfinite(norm) or norm < 1e-9 or not finite:
         raise InputError(table, record["token"], f"invalid pose {rotation!r}, {translation!r}")
-    w, x, y, z = (v / norm for v in rotation)
-    matrix = np.eye(4)
-    matrix[:3, :3] = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ]
-    matrix[:3, 3] = translation
-    return matrix
+    w, x, y, z = qw / norm, qx / norm, qy / norm, qz / norm
+    tx, ty, tz = translation
+    # One array from Python floats (7 of these per sample: a third of the cost of filling
+    # an identity); the same floats.
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y), tx],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x), ty],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y), tz],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+        dtype=np.float64,
+    )
