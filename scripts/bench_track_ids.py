@@ -42,6 +42,8 @@ from mapdata.converters.track_ids import (  # noqa: E402
 from mapdata.synthetic.nuscenes import write_nuscenes  # noqa: E402
 from mapdata.types import CLASS_NAMES, GTConfig, MapSample  # noqa: E402
 from tests.reference.track_ids import (  # noqa: E402
+    Lines,
+    lines_of,
     reference_scene_track_ids,
     reference_se3_world_lines,
 )
@@ -49,7 +51,7 @@ from tests.reference.track_ids import (  # noqa: E402
 QUICK_ARGS = ("--rounds", "3", "--scenes", "4")
 DEFAULT_AV2 = REPO_ROOT.parent / "shared" / "fixtures" / "av2" / "sensor" / "val"
 Scenes = list[list[MapSample]]
-Assign = Callable[[Sequence[MapSample], WorldLines], list[np.ndarray]]
+Assign = Callable[..., list[np.ndarray]]  # the new or the old algorithm, each with its world lines
 
 
 def scenes_of(results: Sequence[object]) -> Scenes:
@@ -90,13 +92,11 @@ def av2_scenes(root: Path, config: GTConfig) -> Scenes:
     return scenes_of(results)
 
 
-def all_ids(assign: Assign, world_lines: WorldLines, scenes: Scenes) -> list[list[int]]:
+def all_ids(assign: Assign, world_lines: WorldLines | Lines, scenes: Scenes) -> list[list[int]]:
     return [ids.tolist() for scene in scenes for ids in assign(scene, world_lines)]
 
 
-def compare(
-    name: str, scenes: Scenes, world_lines: tuple[WorldLines, WorldLines], rounds: int
-) -> bool:
+def compare(name: str, scenes: Scenes, world_lines: tuple[Lines, WorldLines], rounds: int) -> bool:
     """Print old and new ms/sample (medians of CPU time) and whether the ids are equal;
     `world_lines`: the old and the new way to move a sample's lines into the world."""
     samples = sum(len(s) for s in scenes)
@@ -137,7 +137,7 @@ def main(argv: list[str]) -> int:
     with tempfile.TemporaryDirectory() as scratch:
         scenes = nuscenes_scenes(Path(scratch), args.scale, args.scenes, config)
         planar = planar_world_lines(config.origin)
-        ok &= compare("nuscenes", scenes, (planar, planar), args.rounds)
+        ok &= compare("nuscenes", scenes, (lines_of(planar), planar), args.rounds)
     if args.av2_root.is_dir():
         av2_config = GTConfig(origin="ego", classes=CLASS_NAMES)  # AV2 GT is in the ego frame
         scenes = av2_scenes(args.av2_root, av2_config)

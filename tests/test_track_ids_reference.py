@@ -1,7 +1,8 @@
 """The track-id assignment gives exactly the ids of the old algorithm (a literal copy in
 tests/reference/track_ids.py) on random scenes: random polylines of the three classes seen
 through a square window that moves and turns, pieces cut by the window, instances shuffled,
-some repeated; and the AV2 world lines are the same floats as line by line."""
+some repeated; and the AV2 world lines and the lengths kept per line are the same floats as
+line by line."""
 
 from __future__ import annotations
 
@@ -13,10 +14,19 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mapdata.converters.track_ids import planar_world_lines, scene_track_ids, se3_world_lines
+from mapdata.converters.track_ids import (
+    _kept_lengths,
+    planar_world_lines,
+    scene_track_ids,
+    se3_world_lines,
+)
 from mapdata.geometry import Frame
 from mapdata.types import MapSample
-from tests.reference.track_ids import reference_scene_track_ids, reference_se3_world_lines
+from tests.reference.track_ids import (
+    lines_of,
+    reference_scene_track_ids,
+    reference_se3_world_lines,
+)
 
 WINDOW_M = 30.0
 
@@ -103,7 +113,7 @@ def test_the_ids_are_those_of_the_old_algorithm(
         samples.append(sample(ego, [lines[k] for k in order], [classes[k] for k in order]))
     world_lines = planar_world_lines("ego")
     new = [ids.tolist() for ids in scene_track_ids(samples, world_lines)]
-    old = [ids.tolist() for ids in reference_scene_track_ids(samples, world_lines)]
+    old = [ids.tolist() for ids in reference_scene_track_ids(samples, lines_of(world_lines))]
     assert new == old
 
 
@@ -133,6 +143,17 @@ def test_av2_world_lines_are_the_floats_of_line_by_line(
     record = sample(pose(*ego), [np.zeros((2, 2))] * len(lines), [0] * len(lines))
     record = replace(record, instance_polyline=polylines)
     new, old = se3_world_lines(record), reference_se3_world_lines(record)
-    assert len(new) == len(old)
-    for a, b in zip(new, old, strict=True):
-        assert a.dtype == b.dtype and np.array_equal(a, b)
+    expected = np.concatenate(old) if old else np.zeros((0, 2))
+    assert new.dtype == expected.dtype and np.array_equal(new, expected)
+
+
+@settings(max_examples=100, deadline=None)
+@given(sizes=st.lists(st.integers(1, 300), min_size=1, max_size=30), seed=st.integers(0, 10_000))
+def test_kept_lengths_are_the_sums_line_by_line(sizes: list[int], seed: int) -> None:
+    """Lines of many segments too (numpy sums 8 or more pairwise, so an add.reduceat over the
+    scene would differ in the last bits): the floats of the old algorithm's sum per line."""
+    rng = np.random.default_rng(seed)
+    points = rng.normal(size=(sum(sizes), 2)) * rng.uniform(0.01, 100) + rng.uniform(-1e4, 1e4, 2)
+    lines = np.split(points, np.cumsum(sizes)[:-1])
+    expected = [float(np.hypot(*np.diff(line, axis=0).T).sum()) for line in lines]
+    assert _kept_lengths(points, np.array(sizes, np.int64)).tolist() == expected

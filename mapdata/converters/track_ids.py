@@ -29,51 +29,41 @@ MIN_OVERLAP_SHARE = 0.5  # ... or this share of the shorter line's length, if le
 QUANTUM_M = 0.01  # overlaps are compared in whole centimetres
 REACH_MARGIN_M = 1.0  # prolong a previous frame's line by the ego's motion plus this
 
-WorldLines = Callable[[MapSample], list[np.ndarray]]
+WorldLines = Callable[[MapSample], np.ndarray]
+"""World xy (float64 `[V, 2]`) of all a sample's polyline vertices, line after line in
+instance order (the lines are split by `MapSample.instance_polyline`'s lengths)."""
 
 
 def planar_world_lines(origin: str) -> WorldLines:
     """World xy of a sample's polylines for GT built in a planar frame (`Frame.from_pose`:
     nuScenes, whose GT is 2D in the ego or lidar frame)."""
 
-    def lines(sample: MapSample) -> list[np.ndarray]:
+    def lines(sample: MapSample) -> np.ndarray:
+        polylines = sample.instance_polyline
+        if not len(polylines):
+            return np.zeros((0, 2))
         frame = Frame.from_pose(sample.ego2global, origin, sample.lidar2ego)
         cos, sin = np.cos(frame.heading), np.sin(frame.heading)
         cx, cy = frame.center_xy
-        polylines = sample.instance_polyline
-        if not len(polylines):
-            return []
         # All vertices at once: the same per-vertex floats as line by line.
         p = np.concatenate(polylines)[:, :2].astype(np.float64)
         x, y = p[:, 0], p[:, 1]
-        world = np.stack([x * cos - y * sin + cx, x * sin + y * cos + cy], axis=1)
-        return np.split(world, np.cumsum([len(line) for line in polylines])[:-1])
+        return np.stack([x * cos - y * sin + cx, x * sin + y * cos + cy], axis=1)
 
     return lines
 
 
-def se3_world_lines(sample: MapSample) -> list[np.ndarray]:
+def se3_world_lines(sample: MapSample) -> np.ndarray:
     """World xy of a sample's polylines for GT moved with the full SE(3) ego pose (AV2)."""
     polylines = sample.instance_polyline
     if not len(polylines):
-        return []
+        return np.zeros((0, 2))
     pose = np.asarray(sample.ego2global, np.float64)
     # All vertices at once: the same per-vertex floats as line by line.
     p = np.concatenate(polylines).astype(np.float64)
     x = p[:, 0] * pose[0, 0] + p[:, 1] * pose[0, 1] + p[:, 2] * pose[0, 2] + pose[0, 3]
     y = p[:, 0] * pose[1, 0] + p[:, 1] * pose[1, 1] + p[:, 2] * pose[1, 2] + pose[1, 3]
-    world = np.stack([x, y], axis=1)
-    return np.split(world, np.cumsum([len(line) for line in polylines])[:-1])
-
-
-def _grown(array: np.ndarray, size: int) -> np.ndarray:
-    """`array` with room for at least `size` entries: doubled when full, so opening ids one
-    frame at a time costs linear, not quadratic, copying over a scene."""
-    if size <= len(array):
-        return array
-    bigger = np.zeros(max(size, 2 * len(array)), array.dtype)
-    bigger[: len(array)] = array
-    return bigger
+    return np.stack([x, y], axis=1)
 
 
 @dataclass(frozen=True)
@@ -83,7 +73,8 @@ class _SceneLines:
     as frame by frame): the line, its GEOS length and bounds, its `TOLERANCE_M` buffer, and
     the length an id keeps for it (numpy's sum of its segments' `hypot`)."""
 
-    coords: list[np.ndarray]
+    points: np.ndarray
+    first_point: np.ndarray  # scene line j is points[first_point[j]:first_point[j + 1]]
     classes: np.ndarray
     lines: np.ndarray
     lengths: np.ndarray
@@ -96,48 +87,63 @@ class _SceneLines:
     @staticmethod
     def of(samples: Sequence[MapSample], world_lines: WorldLines) -> _SceneLines | None:
         """The scene's lines; None if its frames have none."""
-        coords: list[np.ndarray] = []
-        classes = []
-        counts = []
-        for sample in samples:
-            world = world_lines(sample)
-            coords += world
-            classes.append(np.asarray(sample.instance_class, np.int64))
-            counts.append(len(world))
-        if not coords:
+        sizes = [len(line) for sample in samples for line in sample.instance_polyline]
+        if not sizes:
             return None
-        sizes = [len(line) for line in coords]
-        points = np.concatenate(coords)
-        owner = np.repeat(np.arange(len(coords)), sizes)
+        points = np.concatenate([world_lines(sample) for sample in samples])
+        sizes_array = np.array(sizes, np.int64)
+        owner = np.repeat(np.arange(len(sizes)), sizes_array)
         lines = np.asarray(shapely.linestrings(points, indices=owner), object)
         buffers = np.asarray(shapely.buffer(lines, TOLERANCE_M), object)
-        step = np.diff(points, axis=0)
-        segments = np.hypot(step[:, 0], step[:, 1])
-        ends = np.cumsum(sizes).tolist()
-        kept = [segments[end - size : end - 1].sum() for end, size in zip(ends, sizes, strict=True)]
+        shapely.prepare(buffers)  # once per scene; a buffer serves every later frame
+        counts = [len(sample.instance_polyline) for sample in samples]
         return _SceneLines(
-            coords=coords,
-            classes=np.concatenate(classes),
+            points=points,
+            first_point=np.concatenate([[0], np.cumsum(sizes_array)]),
+            classes=np.concatenate(
+                [np.asarray(sample.instance_class, np.int64) for sample in samples]
+            ),
             lines=lines,
             lengths=shapely.length(lines),
             bounds=shapely.bounds(lines).reshape(-1, 4),
             buffers=buffers,
             buffer_bounds=shapely.bounds(buffers).reshape(-1, 4),
-            kept_lengths=np.array(kept, np.float64),
+            kept_lengths=_kept_lengths(points, sizes_array),
             starts=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
         )
+
+    def coords(self, line: int) -> np.ndarray:
+        """World xy of scene line `line`."""
+        return self.points[self.first_point[line] : self.first_point[line + 1]]
+
+
+def _kept_lengths(points: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """Each line's numpy sum of its segments' `hypot` (lines of `sizes` vertices, one after
+    another in `points`). The lines with the same number of segments are summed as the rows
+    of one array: numpy sums a row as it sums the row alone (pairwise, along the fast axis),
+    so these are the floats of one `.sum()` per line."""
+    step = np.diff(points, axis=0)
+    segments = np.hypot(step[:, 0], step[:, 1])
+    first = np.cumsum(sizes) - sizes  # a line's first segment is segments[first]
+    kept = np.zeros(len(sizes))
+    for count in np.unique(sizes - 1).tolist():
+        if count > 0:
+            which = np.flatnonzero(sizes - 1 == count)
+            kept[which] = segments[first[which, None] + np.arange(count)].sum(axis=1)
+    return kept
 
 
 class _Tracks:
     """The ids opened so far in a scene: class, the scene line last seen under the id and the
-    frame it was seen in; arrays indexed by id, `count` entries in use."""
+    frame it was seen in; arrays indexed by id, `count` entries in use (a scene opens at most
+    one id per line, so they are allocated once)."""
 
     def __init__(self, scene: _SceneLines) -> None:
         self.scene = scene
         self.count = 0
-        self.classes = np.zeros(16, np.int64)
-        self.line = np.zeros(16, np.int64)
-        self.last_frame = np.zeros(16, np.int64)
+        self.classes = np.zeros(len(scene.classes), np.int64)
+        self.line = np.zeros(len(scene.classes), np.int64)
+        self.last_frame = np.zeros(len(scene.classes), np.int64)
 
     def __len__(self) -> int:
         return self.count
@@ -147,11 +153,7 @@ class _Tracks:
         `count`, `count` + 1, ...)."""
         if not len(ids):
             return
-        size = max(self.count, int(ids.max()) + 1)
-        self.classes = _grown(self.classes, size)
-        self.line = _grown(self.line, size)
-        self.last_frame = _grown(self.last_frame, size)
-        self.count = size
+        self.count = max(self.count, int(ids.max()) + 1)
         where = first_line + np.arange(len(ids))
         self.classes[ids] = self.scene.classes[where]
         self.line[ids] = where
@@ -206,17 +208,19 @@ def _assign(
     quanta = np.round(overlap / QUANTUM_M).astype(np.int64)
     keep = (quanta > 0) & (quanta >= np.round(needed / QUANTUM_M))
     instance, track, quanta = instance[keep], track[keep], quanta[keep]
-    for k in np.lexsort((instance, track, -quanta)).tolist():
-        if ids[instance[k]] < 0 and not taken[track[k]]:
-            ids[instance[k]] = track[k]
-            taken[track[k]] = True
+    order = np.lexsort((instance, track, -quanta))
+    matched: set[int] = set()
+    for i, t in zip(instance[order].tolist(), track[order].tolist(), strict=True):
+        if i not in matched and not taken[t]:
+            matched.add(i)
+            ids[i] = t
+            taken[t] = True
 
 
 def _overlaps(lines: np.ndarray, lengths: np.ndarray, buffers: np.ndarray) -> np.ndarray:
     """Length of each line within its buffer: the length of their intersection, which is the
     line's own length when the buffer contains it properly and 0 when they do not meet; both
-    are decided by (much cheaper) predicates on the prepared buffer first."""
-    shapely.prepare(buffers)
+    are decided by (much cheaper) predicates on the (prepared) buffer first."""
     overlap = np.zeros(len(lines))
     inside = shapely.contains_properly(buffers, lines)
     overlap[inside] = lengths[inside]
@@ -256,7 +260,7 @@ def _frame_ids(tracks: _Tracks, frame: int, reach: float) -> np.ndarray:
             prolonged = shapely.buffer(
                 np.array(
                     [
-                        shapely.LineString(_extended(scene.coords[tracks.line[t]], reach))
+                        shapely.LineString(_extended(scene.coords(tracks.line[t]), reach))
                         for t in wanted.tolist()
                     ],
                     object,

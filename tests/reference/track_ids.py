@@ -5,7 +5,7 @@ shapely call each, the open ids' bounds grow by concatenation. Kept to check tha
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import shapely
@@ -19,6 +19,19 @@ from mapdata.converters.track_ids import (
     WorldLines,
 )
 from mapdata.types import MapSample
+
+Lines = Callable[[MapSample], list[np.ndarray]]  # a sample's world lines, one array per line
+
+
+def lines_of(world_lines: WorldLines) -> Lines:
+    """The per-line world lines the old algorithm takes, from the vertices of a sample's
+    lines in one array (`mapdata.converters.track_ids.WorldLines`)."""
+
+    def lines(sample: MapSample) -> list[np.ndarray]:
+        ends = np.cumsum([len(line) for line in sample.instance_polyline])
+        return np.split(world_lines(sample), ends[:-1]) if len(ends) else []
+
+    return lines
 
 
 def reference_se3_world_lines(sample: MapSample) -> list[np.ndarray]:
@@ -163,9 +176,7 @@ def _frame_ids(
     return ids
 
 
-def reference_scene_track_ids(
-    samples: Sequence[MapSample], world_lines: WorldLines
-) -> list[np.ndarray]:
+def reference_scene_track_ids(samples: Sequence[MapSample], world_lines: Lines) -> list[np.ndarray]:
     """int64 ids per sample (one scene, in time order), aligned with each sample's instances."""
     tracks = _Tracks()
     result = []
