@@ -134,9 +134,9 @@ def _kept_lengths(points: np.ndarray, sizes: np.ndarray) -> np.ndarray:
 
 
 class _Tracks:
-    """The ids opened so far in a scene: class, the scene line last seen under the id and the
-    frame it was seen in; arrays indexed by id, `count` entries in use (a scene opens at most
-    one id per line, so they are allocated once)."""
+    """The ids opened so far in a scene: class, the scene line last seen under the id, that
+    line's buffer bounds and the frame it was seen in; arrays indexed by id, `count` entries
+    in use (a scene opens at most one id per line, so they are allocated once)."""
 
     def __init__(self, scene: _SceneLines) -> None:
         self.scene = scene
@@ -144,6 +144,7 @@ class _Tracks:
         self.classes = np.zeros(len(scene.classes), np.int64)
         self.line = np.zeros(len(scene.classes), np.int64)
         self.last_frame = np.zeros(len(scene.classes), np.int64)
+        self.buffer_bounds = np.zeros((len(scene.classes), 4))
 
     def __len__(self) -> int:
         return self.count
@@ -157,6 +158,7 @@ class _Tracks:
         where = first_line + np.arange(len(ids))
         self.classes[ids] = self.scene.classes[where]
         self.line[ids] = where
+        self.buffer_bounds[ids] = self.scene.buffer_bounds[where]
         self.last_frame[ids] = frame
 
 
@@ -168,7 +170,7 @@ def _boxes_meet(tracks: _Tracks, first: int, stop: int) -> tuple[np.ndarray, np.
     scene = tracks.scene
     classes, bounds = scene.classes[first:stop], scene.bounds[first:stop]
     same = classes[:, None] == tracks.classes[None, : len(tracks)]
-    t = scene.buffer_bounds[tracks.line[: len(tracks)]]
+    t = tracks.buffer_bounds[: len(tracks)]
     meet = (
         (bounds[:, None, 0] <= t[None, :, 2])
         & (t[None, :, 0] <= bounds[:, None, 2])
@@ -203,14 +205,21 @@ def _assign(
     shorter: np.ndarray,
 ) -> None:
     """Match pairs whose overlap reaches the threshold, largest first (older id, then earlier
-    instance, on ties), one to one, into `ids` and `taken`."""
-    needed = np.minimum(MIN_OVERLAP_M, MIN_OVERLAP_SHARE * shorter)
-    quanta = np.round(overlap / QUANTUM_M).astype(np.int64)
-    keep = (quanta > 0) & (quanta >= np.round(needed / QUANTUM_M))
-    instance, track, quanta = instance[keep], track[keep], quanta[keep]
-    order = np.lexsort((instance, track, -quanta))
+    instance, on ties), one to one, into `ids` and `taken`. A frame has a few dozen pairs, so
+    this runs on Python floats: `round` rounds half to even as `np.round` does, and the other
+    operations are the same IEEE ones, so the quanta are those of the array expressions."""
+    ranked = []
+    for i, t, length, short in zip(
+        instance.tolist(), track.tolist(), overlap.tolist(), shorter.tolist(), strict=True
+    ):
+        quanta = round(length / QUANTUM_M)
+        if quanta > 0 and quanta >= round(
+            min(MIN_OVERLAP_M, MIN_OVERLAP_SHARE * short) / QUANTUM_M
+        ):
+            ranked.append((-quanta, t, i))
+    ranked.sort()
     matched: set[int] = set()
-    for i, t in zip(instance[order].tolist(), track[order].tolist(), strict=True):
+    for _, t, i in ranked:
         if i not in matched and not taken[t]:
             matched.add(i)
             ids[i] = t
