@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import statistics
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
 import torch
-from benchlib import bench_parser, parse_args, run
-from torch.utils.data import DataLoader, Dataset, RandomSampler
+from benchlib import bench_parser, parse_args, run, shuffled_read_rate
+from torch.utils.data import Dataset
 
 from mapdata.cache.torch import MapDataset
 from mapdata.synthetic.road_scenes import write_road_cache
@@ -45,24 +44,6 @@ class FixedBatches(Dataset):
 
     def collate(self, count: int) -> dict[str, Any]:
         return {k: v[:count].clone() for k, v in self.batch.items()}
-
-
-def rate(dataset: Any, samples: int, batch_size: int, workers: int) -> float:
-    """Samples/s of a shuffled DataLoader over `dataset`, after its first batch."""
-    count = min(samples, len(dataset))
-    sampler = RandomSampler(dataset, num_samples=count, generator=torch.Generator().manual_seed(0))
-    loader = DataLoader(
-        dataset,
-        batch_size=batch_size,
-        sampler=sampler,
-        num_workers=workers,
-        collate_fn=dataset.collate,
-    )
-    batches = iter(loader)
-    next(batches)
-    start = time.perf_counter()
-    rest = sum(len(next(iter(batch.values()))) for batch in batches)
-    return rest / max(time.perf_counter() - start, 1e-9)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -101,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         print("|---|---:|")
         for name, dataset in cases:
             rates = [
-                rate(dataset, args.samples, args.batch_size, args.workers)
+                shuffled_read_rate(dataset, args.samples, args.batch_size, args.workers)
                 for _ in range(max(1, args.repeats))
             ]
             print(f"| {name} | {statistics.median(rates):,.0f} |")

@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass, field
 from fractions import Fraction
 from pathlib import Path
 
-from benchlib import bench_parser, parse_args, run
+from benchlib import bench_parser, parse_args, run, shuffled_read_rate
 
 ROOT = Path(__file__).resolve().parent.parent
 QUICK_ARGS = (
@@ -297,23 +297,9 @@ def read_rate(cache_dirs: list[Path], samples: int, flat_dir: Path | None = None
     """Samples/s of a shuffled DataLoader (2 workers, batches of 32) over the first cache,
     after its first batch (worker start-up), for up to `samples` samples; from the Parquet
     shards, or from the flat memory-mapped copy in `flat_dir` (docs/cache.md) when given."""
-    import torch
-    from torch.utils.data import DataLoader, RandomSampler
-
     from mapdata.cache.torch import MapDataset
 
-    dataset = MapDataset(cache_dirs[0], flat_dir=flat_dir)
-    count = min(samples, len(dataset))
-    sampler = RandomSampler(dataset, num_samples=count, generator=torch.Generator().manual_seed(0))
-    loader = DataLoader(
-        dataset, batch_size=32, sampler=sampler, num_workers=2, collate_fn=dataset.collate
-    )
-    batches = iter(loader)
-    first = len(next(batches)["sample_id"])
-    start = time.perf_counter()
-    rest = sum(len(batch["sample_id"]) for batch in batches)
-    seconds = time.perf_counter() - start
-    return rest / seconds if rest and seconds > 0 else float(first) / max(seconds, 1e-9)
+    return shuffled_read_rate(MapDataset(cache_dirs[0], flat_dir=flat_dir), samples)
 
 
 def flat_build_seconds(cache_dirs: list[Path], flat_dir: Path) -> float:

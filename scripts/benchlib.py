@@ -15,7 +15,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 T = TypeVar("T")
 
@@ -83,3 +83,27 @@ def parse_args(
 def run(main: Callable[[list[str]], int]) -> None:
     """Exit with `main(sys.argv[1:])`: the entry point of a benchmark script."""
     sys.exit(main(sys.argv[1:]))
+
+
+def shuffled_read_rate(dataset: Any, samples: int, batch_size: int = 32, workers: int = 2) -> float:
+    """Samples/s of a shuffled DataLoader over `dataset` (batched by its `collate`; a batch's
+    size is the length of its first entry), after the first batch (worker start-up), for up
+    to `samples` samples, seeded. torch is imported here: most benchmarks do not need it."""
+    import torch
+    from torch.utils.data import DataLoader, RandomSampler
+
+    count = min(samples, len(dataset))
+    sampler = RandomSampler(dataset, num_samples=count, generator=torch.Generator().manual_seed(0))
+    loader = DataLoader(
+        dataset,
+        batch_size=batch_size,
+        sampler=sampler,
+        num_workers=workers,
+        collate_fn=dataset.collate,
+    )
+    batches = iter(loader)
+    first = len(next(iter(next(batches).values())))
+    start = time.perf_counter()
+    rest = sum(len(next(iter(batch.values()))) for batch in batches)
+    seconds = time.perf_counter() - start
+    return rest / seconds if rest and seconds > 0 else float(first) / max(seconds, 1e-9)
